@@ -1,0 +1,52 @@
+cmake_minimum_required(VERSION 3.18)
+project(fjdem VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+
+option(FJDEM_ENABLE_CUDA "Build the kernels for a CUDA-enabled Kokkos (set CMAKE_CXX_COMPILER to its nvcc_wrapper)" OFF)
+option(FJDEM_BUILD_TESTS "Build the Catch2 test suite" ON)
+option(FJDEM_BUILD_BENCH "Build the benchmark programs" ON)
+
+find_package(Kokkos REQUIRED)
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(HDF5 REQUIRED COMPONENTS C)
+find_package(CLI11 REQUIRED)
+find_package(tomlplusplus REQUIRED)
+
+if(FJDEM_ENABLE_CUDA)
+  kokkos_check(DEVICES CUDA)
+  kokkos_check(OPTIONS CUDA_LAMBDA)
+endif()
+
+file(GLOB FJDEM_CORE_SOURCES CONFIGURE_DEPENDS core/*.cpp coupling/*.cpp)
+add_library(fjdem_core STATIC ${FJDEM_CORE_SOURCES})
+target_include_directories(fjdem_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${HDF5_INCLUDE_DIRS})
+target_link_libraries(fjdem_core PUBLIC Kokkos::kokkos Eigen3::Eigen tomlplusplus::tomlplusplus ${HDF5_C_LIBRARIES})
+target_compile_definitions(fjdem_core PUBLIC FJDEM_VERSION="${PROJECT_VERSION}" ${HDF5_DEFINITIONS})
+target_compile_options(fjdem_core PRIVATE -Wall -Wextra)
+
+add_executable(fjdem apps/fjdem.cpp)
+target_link_libraries(fjdem PRIVATE fjdem_core CLI11::CLI11)
+
+if(FJDEM_BUILD_BENCH)
+  add_executable(fjdem_bench_throughput bench/throughput.cpp)
+  target_link_libraries(fjdem_bench_throughput PRIVATE fjdem_core)
+endif()
+
+if(FJDEM_BUILD_TESTS)
+  find_package(Catch2 REQUIRED)
+  list(APPEND CMAKE_MODULE_PATH ${Catch2_DIR})
+  include(CTest)
+  include(Catch)
+  file(GLOB_RECURSE FJDEM_TEST_SOURCES CONFIGURE_DEPENDS tests/*.cpp)
+  add_executable(fjdem_tests ${FJDEM_TEST_SOURCES})
+  target_link_libraries(fjdem_tests PRIVATE fjdem_core Catch2::Catch2)
+  target_compile_definitions(fjdem_tests PRIVATE FJDEM_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}"
+                                                 FJDEM_BINARY="$<TARGET_FILE:fjdem>")
+  add_dependencies(fjdem_tests fjdem)
+  catch_discover_tests(fjdem_tests)
+endif()

@@ -1,0 +1,82 @@
+// The contact store: every pair within reach (touching, or within the search range), in
+// compressed rows by first particle (first < second, rows sorted by second). Per-contact history
+// lives here and survives neighbour-list rebuilds: after a rebuild, previous_index(c) says where
+// contact c was in the old list (-1 when new), and every history array is remapped with it.
+// Per-particle gather lists make force summation deterministic (same order on every backend).
+#pragma once
+#include <Kokkos_Core.hpp>
+#include <string>
+
+#include "vec.hpp"
+
+namespace fjdem {
+
+template <int Dim>
+struct ContactStore {
+  using Vectors = Kokkos::View<double* [Dim]>;
+  using Spins = Kokkos::View<double* [kSpinDim<Dim>]>;
+
+  int count = 0;     // contacts in the list
+  int capacity = 0;  // allocated length of the per-contact arrays
+
+  // The list. row_start has particles + 1 entries.
+  Kokkos::View<int*> row_start, first, second;
+  Kokkos::View<int*> previous_index;
+
+  // History: shear force on `second` (global frame, kept in the tangent plane).
+  Vectors shear_force;
+
+  // Results of the last force evaluation.
+  Vectors force_on_second;            // N; `first` gets the opposite
+  Spins moment_on_first, moment_on_second;  // N m, about each particle centre
+  Kokkos::View<double*> elastic_energy;     // J stored in the contact
+  Kokkos::View<double*> force_magnitude;    // N, |force_on_second| for the unbalanced ratio
+  Kokkos::View<int*> touching;              // 1 when the surfaces touch
+
+  // Per-particle gather list: entries of particle i are particle_entries(particle_start(i) ..
+  // particle_start(i+1)-1), each 2*contact + side (side 0: first, 1: second), sorted.
+  Kokkos::View<int*> particle_start, particle_entries;
+};
+
+}  // namespace fjdem
+
+namespace fjdem {
+
+// A per-contact array carried across a rebuild: row c of the result is row previous(c) of `old`
+// (zero for new contacts). Works for rank-1 and rank-2 Views.
+template <class View>
+View remap_rows(const View& old, const Kokkos::View<int*>& previous, const char* label) {
+  const int count = static_cast<int>(previous.extent(0));
+  View fresh(std::string(label), count);
+  if (old.extent(0) == 0) return fresh;
+  Kokkos::parallel_for(label, count, KOKKOS_LAMBDA(int c) {
+    const int p = previous(c);
+    if (p < 0) return;
+    if constexpr (static_cast<int>(View::rank) == 1) {
+      fresh(c) = old(p);
+    } else {
+      for (int k = 0; k < static_cast<int>(fresh.extent(1)); ++k) fresh(c, k) = old(p, k);
+    }
+  });
+  return fresh;
+}
+
+// After a rebuild: carries the history and sizes the result arrays to the new list.
+template <int Dim>
+void remap_contact_history(ContactStore<Dim>& s) {
+  const int n = s.count;
+  s.shear_force = remap_rows(s.shear_force, s.previous_index, "shear_force");
+  if (n > s.capacity) {
+    // Results are rewritten every step; grow with slack so small rebuilds do not reallocate.
+    const int cap = n + n / 4 + 16;
+    s.force_on_second = typename ContactStore<Dim>::Vectors("force_on_second", cap);
+    s.moment_on_first = typename ContactStore<Dim>::Spins("moment_on_first", cap);
+    s.moment_on_second = typename ContactStore<Dim>::Spins("moment_on_second", cap);
+    s.elastic_energy = Kokkos::View<double*>("elastic_energy", cap);
+    s.force_magnitude = Kokkos::View<double*>("force_magnitude", cap);
+    s.touching = Kokkos::View<int*>("touching", cap);
+    s.capacity = cap;
+  }
+}
+
+}  // namespace fjdem

@@ -1,0 +1,85 @@
+// HDF5 output of a run. The file is written in HDF5's single-writer/multiple-reader (SWMR) mode,
+// so a killed run leaves a file that opens and holds everything up to the last flush.
+// Layout (docs/output.md):
+//   /meta           attributes: fjdem version, dimension, backend, threads, seed, time of run
+//   /scene/source   the scene file as given (string dataset); /scene/overrides
+//   /scene/resolved two string datasets `keys` and `values`: every resolved parameter
+//   /specimen       the packed specimen (see SpecimenData)
+//   /<table>/<col>  appendable tables of doubles, one 1D dataset per column (e.g. time_series)
+//   /frames/step, /frames/time, /frames/<field>   particle frames, first index = frame
+// All groups and datasets are declared before start(); afterwards only appends happen.
+#pragma once
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "scene.hpp"
+
+namespace fjdem {
+
+// A packed specimen: what `fjdem pack` saves and `specimen.load_from` reads back.
+struct SpecimenData {
+  int dimension = 2;
+  std::string shape;          // rectangle | cylinder | prism
+  double width = 0, depth = 0, height = 0;  // of the container, m
+  std::vector<double> x;      // n * dimension, particle centres, row-major
+  std::vector<double> radius; // n
+  double porosity = 0;
+  double coordination = 0;    // mean contacts per particle
+  double locked_in_stress = 0;  // Pa, mean wall stress after relaxation
+  double mean_overlap_ratio = 0;  // mean overlap / mean radius over contacts
+  int floaters_removed = 0;
+  std::uint64_t seed = 0;
+  std::size_t count() const { return radius.size(); }
+};
+
+struct RunInfo {
+  std::string version;
+  std::string backend;  // Kokkos default execution space name
+  int threads = 1;
+};
+
+struct FrameField {
+  std::string name;   // e.g. "x", "v", "omega", "radius", "force"
+  int components = 1; // per particle
+};
+
+class OutputFile {
+ public:
+  // Creates (truncates) path and writes /meta and /scene.
+  OutputFile(const std::string& path, const Scene& scene, const RunInfo& info);
+  ~OutputFile();
+  OutputFile(const OutputFile&) = delete;
+  OutputFile& operator=(const OutputFile&) = delete;
+
+  void write_specimen(const SpecimenData& specimen);
+  // Declares an appendable table, e.g. "time_series" with its column names.
+  void define_table(const std::string& table, const std::vector<std::string>& columns);
+  // Declares particle frames: `particles` rows per frame and the fields written each frame.
+  void define_frames(std::size_t particles, const std::vector<FrameField>& fields);
+  // Ends the declaration phase and switches the file to SWMR writing.
+  void start();
+
+  // One row, in the column order of define_table. Rows are buffered until flush().
+  void append_row(const std::string& table, const std::vector<double>& row);
+  // One frame: data[f] holds particles * components values for fields[f], row-major.
+  void append_frame(std::int64_t step, double time, const std::vector<std::vector<double>>& data);
+  // Writes buffered rows and flushes the file: everything so far survives a kill.
+  void flush();
+  // Final flush; also run by the destructor.
+  void close();
+
+  const std::string& path() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+// Reads /specimen from a file written by OutputFile::write_specimen. Throws InputError when the
+// file or group is missing or malformed.
+SpecimenData read_specimen(const std::string& path);
+
+}  // namespace fjdem

@@ -1,0 +1,54 @@
+// Particle data: one Kokkos View per field (structure of arrays). 2D disks have unit thickness.
+#pragma once
+#include <Kokkos_Core.hpp>
+
+#include "vec.hpp"
+
+namespace fjdem {
+
+constexpr double kPi = 3.14159265358979323846;
+
+template <int Dim>
+KOKKOS_INLINE_FUNCTION double particle_volume(double radius) {
+  if constexpr (Dim == 2) return kPi * radius * radius;  // unit thickness
+  else return 4.0 / 3.0 * kPi * radius * radius * radius;
+}
+
+// Moment of inertia about a centroidal axis: disk 1/2 m r^2, sphere 2/5 m r^2.
+template <int Dim>
+KOKKOS_INLINE_FUNCTION double particle_inertia(double mass, double radius) {
+  return (Dim == 2 ? 0.5 : 0.4) * mass * radius * radius;
+}
+
+template <int Dim>
+struct Particles {
+  using Vectors = Kokkos::View<double* [Dim]>;
+  using Spins = Kokkos::View<double* [kSpinDim<Dim>]>;
+  using Scalars = Kokkos::View<double*>;
+
+  int count = 0;
+  Vectors x, v, force;    // m, m/s, N
+  Spins omega, moment;    // rad/s, N m
+  Scalars radius, mass, inertia;  // m, kg, kg m^2
+
+  Particles() = default;
+  explicit Particles(int n)
+      : count(n),
+        x("x", n), v("v", n), force("force", n),
+        omega("omega", n), moment("moment", n),
+        radius("radius", n), mass("mass", n), inertia("inertia", n) {}
+};
+
+// Fills mass and inertia from radius and density.
+template <int Dim>
+void assign_mass(const Particles<Dim>& p, double density) {
+  auto radius = p.radius;
+  auto mass = p.mass;
+  auto inertia = p.inertia;
+  Kokkos::parallel_for("assign_mass", p.count, KOKKOS_LAMBDA(int i) {
+    mass(i) = density * particle_volume<Dim>(radius(i));
+    inertia(i) = particle_inertia<Dim>(mass(i), radius(i));
+  });
+}
+
+}  // namespace fjdem

@@ -1,0 +1,98 @@
+// The scene: everything a run needs, with defaults. SI units. Parsed from TOML by
+// parse_scene(); every key and its unit is documented in docs/scene.md.
+#pragma once
+#include <array>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace fjdem {
+
+struct SpecimenParams {
+  std::string shape = "rectangle";  // 2D: rectangle; 3D: cylinder | prism
+  double width = 0.05;              // m (cylinder: diameter)
+  double depth = 0.05;              // m (prism only)
+  double height = 0.10;             // m, along the loading axis (y in 2D, z in 3D)
+  double mean_radius = 0.42e-3;     // m
+  double radius_ratio = 1.66;       // Rmax / Rmin
+  double porosity = 0.16;           // target, 1 - solid volume / box volume
+  double initial_radius_scale = 0.5;  // radii at insertion, fraction of final
+  int expansion_steps = 4000;       // steps over which radii grow to final
+  int max_relax_steps = 40000;      // relaxation after growth
+  double relax_force_ratio = 1e-3;  // stop when mean unbalanced / mean contact force is below
+  bool remove_floaters = false;
+  std::string load_from;            // an HDF5 file with a packed specimen to reuse
+};
+
+struct MaterialParams {
+  double density = 2500.0;            // kg/m^3
+  double effective_modulus = 1.0e9;   // Pa, E* of the contact stiffness kn = E*/L per area
+  double stiffness_ratio = 1.2;       // kappa = kn/ks
+  double friction = 0.3;              // mu of unbonded contacts
+  double radius_multiplier = 0.5774;  // lambda: interface radius = lambda * min(Ra, Rb)
+};
+
+struct DampingParams {
+  double local = 0.7;    // Cundall local damping coefficient alpha
+  double viscous = 0.0;  // critical damping ratio of contact dashpots
+};
+
+struct TimeParams {
+  double safety = 0.8;   // dt = safety * critical
+  double dt = 0.0;       // s; 0 = automatic
+  bool force_dt = false; // allow a fixed dt above the critical one
+  std::array<double, 3> gravity{0.0, 0.0, 0.0};  // m/s^2 (only the first `dimension` used)
+};
+
+struct WallParams {
+  double platen_friction = 0.0;   // mu between particles and platens
+  double lateral_friction = 0.0;  // mu between particles and lateral / cylindrical walls
+};
+
+struct LoadingParams {
+  std::string mode = "none";          // none | uniaxial | triaxial
+  double confining_stress = 0.0;      // Pa, sigma3 (triaxial)
+  double platen_speed = 0.05;         // m/s, each platen moves toward the centre at this speed
+  double max_axial_strain = 0.02;     // stop here at the latest
+  double stop_fraction = 0.7;         // stop after the peak when stress < fraction * peak
+  double confinement_tolerance = 0.01;  // isotropic stage ends when |sigma - sigma3| < tol*sigma3
+  int max_confinement_steps = 200000;
+  double servo_gain = 0.5;            // fraction of the PFC servo gain (stable below 1)
+  double quasi_static_limit = 0.01;   // warn when the unbalanced-force ratio exceeds it
+};
+
+struct OutputParams {
+  std::string file = "fjdem_run.h5";
+  int sample_interval = 200;       // steps between time-series rows
+  int frame_interval = 0;          // steps between particle frames; 0 = first and last only
+  double progress_interval = 0.5;  // s between progress-line updates on a terminal
+};
+
+struct Scene {
+  std::string title;
+  int dimension = 2;
+  std::uint64_t seed = 1;
+  SpecimenParams specimen;
+  MaterialParams material;
+  DampingParams damping;
+  TimeParams time;
+  WallParams walls;
+  LoadingParams loading;
+  OutputParams output;
+
+  std::string source_text;  // the scene file as given
+  std::string source_name;  // its path
+  std::vector<std::string> overrides;  // --set key=value, in order
+};
+
+// Reads a scene: text (TOML) plus "key=value" overrides (TOML values, e.g.
+// "loading.confining_stress=3e6", "specimen.shape=\"cylinder\""). Throws InputError naming the
+// key, its line, the value and what is allowed.
+Scene parse_scene(const std::string& text, const std::string& source_name,
+                  const std::vector<std::string>& overrides = {});
+Scene load_scene(const std::string& path, const std::vector<std::string>& overrides = {});
+
+// Every key as "section.key = value" lines (resolved parameters, for the output file).
+std::vector<std::pair<std::string, std::string>> resolved_parameters(const Scene& scene);
+
+}  // namespace fjdem

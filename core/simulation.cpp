@@ -1,0 +1,239 @@
+#include "simulation.hpp"
+
+#include <cmath>
+#include <sstream>
+
+#include "errors.hpp"
+#include "kernels/integrate.hpp"
+
+namespace fjdem {
+
+template <int Dim>
+double critical_time_step(const Particles<Dim>& p, const ContactStore<Dim>& s, const WallSet<Dim>& walls,
+                          const ContactLaw& law, double reach) {
+  auto x = p.x; auto radius = p.radius; auto mass = p.mass; auto inertia = p.inertia;
+  auto start = s.particle_start; auto entries = s.particle_entries;
+  auto first = s.first; auto second = s.second;
+  double smallest = 1e300;
+  Kokkos::parallel_reduce("critical_time_step", p.count, KOKKOS_LAMBDA(int i, double& m) {
+    double kn_sum = 0.0, rot_sum = 0.0;
+    for (int e = start(i); e < start(i + 1); ++e) {
+      const int c = entries(e) >> 1;
+      const double kn = pair_normal_stiffness<Dim>(radius(first(c)), radius(second(c)), law);
+      kn_sum += kn;
+      rot_sum += kn / law.stiffness_ratio * radius(i) * radius(i);
+    }
+    const Vec<Dim> xi = load<Dim>(x, i);
+    for (int w = 0; w < walls.count; ++w) {
+      if (wall_geometry<Dim>(walls.wall[w], xi, radius(i)).gap > reach) continue;
+      const double kn = wall_normal_stiffness<Dim>(radius(i), law);
+      kn_sum += kn;
+      rot_sum += kn / law.stiffness_ratio * radius(i) * radius(i);
+    }
+    // A free particle is bounded by the stiffest contact it can make (a wall contact).
+    const double k_free = wall_normal_stiffness<Dim>(radius(i), law);
+    kn_sum = compat::max(kn_sum, k_free);
+    rot_sum = compat::max(rot_sum, k_free / law.stiffness_ratio * radius(i) * radius(i));
+    const double dt_i = compat::min(compat::sqrt(mass(i) / kn_sum), compat::sqrt(inertia(i) / rot_sum));
+    if (dt_i < m) m = dt_i;
+  }, Kokkos::Min<double>(smallest));
+  return smallest;
+}
+
+template <int Dim>
+Simulation<Dim>::Simulation(Particles<Dim> particles, WallSet<Dim> walls, const SimulationConfig& config)
+    : particles_(particles), walls_(walls), config_(config), neighbors_(0.0, 0.0) {
+  const int n = particles_.count;
+  if (n < 1) throw InputError("a simulation needs at least one particle");
+  if (walls_.count > kMaxWalls) throw InputError("at most " + std::to_string(kMaxWalls) + " walls");
+  double skin = config_.skin;
+  if (skin <= 0.0) {
+    double sum = 0.0;
+    auto radius = particles_.radius;
+    Kokkos::parallel_reduce("mean_radius", n, KOKKOS_LAMBDA(int i, double& s) { s += radius(i); }, sum);
+    skin = 0.2 * sum / n;
+  }
+  neighbors_ = NeighborSearch<Dim>(skin, config_.range);
+  wall_shear_ = Kokkos::View<double***>("wall_shear", n, kMaxWalls, Dim);
+  wall_partial_ = Kokkos::View<double***>("wall_partial", n, kMaxWalls, WallColumn<Dim>::kCount);
+  wall_block_sums_ = Kokkos::View<double***>("wall_block_sums", (n + kWallBlock - 1) / kWallBlock, kMaxWalls,
+                                             WallColumn<Dim>::kCount);
+  neighbors_.build(particles_, contacts_);
+  remap_contact_history(contacts_);
+  check_bounds();
+  update_time_step();
+  evaluate_forces(0.0);  // forces at t = 0; no shear increment
+  energy_.initial = kinetic_energy(particles_) + energy().elastic;
+}
+
+template <int Dim>
+void Simulation<Dim>::update_time_step() {
+  critical_dt_ = critical_time_step(particles_, contacts_, walls_, config_.law, neighbors_.range() + neighbors_.skin());
+  if (config_.fixed_dt > 0.0) {
+    dt_ = config_.fixed_dt;
+    if (dt_ > critical_dt_ && !config_.force_dt) {
+      std::ostringstream msg;
+      msg << "time.dt = " << dt_ << " s is above the critical time step " << critical_dt_
+          << " s (step " << step_ << "); use a smaller dt, time.dt = 0 (automatic) or time.force_dt = true";
+      if (step_ == 0) throw InputError(msg.str());
+      throw RuntimeError(msg.str());
+    }
+  } else {
+    dt_ = config_.safety * critical_dt_;
+  }
+}
+
+template <int Dim>
+void Simulation<Dim>::check_bounds() const {
+  bool checked = false;
+  for (int k = 0; k < Dim; ++k) checked |= config_.bounds_hi[k] > config_.bounds_lo[k];
+  if (!checked) return;
+  auto x = particles_.x;
+  const auto lo = config_.bounds_lo;
+  const auto hi = config_.bounds_hi;
+  int escaped = 0;
+  Kokkos::parallel_reduce("escaped", particles_.count, KOKKOS_LAMBDA(int i, int& count) {
+    for (int k = 0; k < Dim; ++k)
+      if (!(x(i, k) >= lo[k] && x(i, k) <= hi[k])) { ++count; break; }
+  }, escaped);
+  if (escaped > 0)
+    throw RuntimeError(std::to_string(escaped) + " particle(s) left the specimen's bounding region at step " +
+                       std::to_string(step_) + ": the run is unstable (time step, loading speed or walls)");
+}
+
+template <int Dim>
+void Simulation<Dim>::evaluate_forces(double dt) {
+  energy_.slip_and_viscous += compute_linear_contacts(particles_, contacts_, config_.law, dt);
+  Vec<Dim> gravity;
+  for (int k = 0; k < Dim; ++k) gravity[k] = config_.gravity[k];
+  gather_contact_forces(particles_, contacts_, gravity);
+  wall_loads_.assign(walls_.count, WallLoad<Dim>{});
+  if (walls_.count == 0) return;
+  add_wall_forces(particles_, walls_, config_.law, dt, wall_shear_, wall_partial_);
+  const auto sums = sum_wall_partials(wall_partial_, wall_block_sums_, particles_.count, walls_.count);
+  using Col = WallColumn<Dim>;
+  for (int w = 0; w < walls_.count; ++w) {
+    const double* row = &sums[w * Col::kCount];
+    auto& load = wall_loads_[w];
+    for (int k = 0; k < Dim; ++k) load.force[k] = row[Col::kForce + k];
+    load.normal_force = row[Col::kNormalForce];
+    load.stiffness = row[Col::kStiffness];
+    load.elastic = row[Col::kElastic];
+    load.power = row[Col::kPower];
+    energy_.slip_and_viscous += row[Col::kDissipated];
+  }
+}
+
+template <int Dim>
+void Simulation<Dim>::refresh_forces() {
+  if (neighbors_.update_if_needed(particles_, contacts_)) remap_contact_history(contacts_);
+  evaluate_forces(0.0);
+}
+
+template <int Dim>
+void Simulation<Dim>::step() {
+  const double dt = dt_;
+  energy_.damping -= half_kick(particles_, dt, config_.local_damping, true);
+
+  bool gravity_on = false;
+  for (int k = 0; k < Dim; ++k) gravity_on |= config_.gravity[k] != 0.0;
+  if (gravity_on) {
+    auto v = particles_.v; auto mass = particles_.mass;
+    const auto g = config_.gravity;
+    double power = 0.0;
+    Kokkos::parallel_reduce("gravity_power", particles_.count, KOKKOS_LAMBDA(int i, double& s) {
+      for (int k = 0; k < Dim; ++k) s += mass(i) * g[k] * v(i, k);
+    }, power);
+    energy_.gravity_work += power * dt;  // x advanced by v dt exactly
+  }
+
+  std::vector<double> power_before(walls_.count);
+  for (int w = 0; w < walls_.count; ++w) {
+    auto& wall = walls_.wall[w];
+    power_before[w] = wall_loads_[w].power;
+    wall.point += dt * wall.velocity;
+    wall.radius += dt * wall.radial_velocity;
+  }
+
+  if (neighbors_.update_if_needed(particles_, contacts_)) {
+    remap_contact_history(contacts_);
+    check_bounds();
+    update_time_step();
+  }
+  evaluate_forces(dt);
+  // Trapezoid rule over the step; the power is re-evaluated with the same wall velocity.
+  for (int w = 0; w < walls_.count; ++w) energy_.wall_work += 0.5 * (power_before[w] + wall_loads_[w].power) * dt;
+
+  energy_.damping -= half_kick(particles_, dt, config_.local_damping, false);
+  ++step_;
+  time_ += dt;
+}
+
+template <int Dim>
+void Simulation<Dim>::run(long steps) {
+  for (long s = 0; s < steps; ++s) step();
+}
+
+template <int Dim>
+EnergyBalance Simulation<Dim>::energy() const {
+  EnergyBalance e = energy_;
+  e.kinetic = kinetic_energy(particles_);
+  auto stored = contacts_.elastic_energy;
+  double elastic = 0.0;
+  Kokkos::parallel_reduce("elastic_energy", contacts_.count, KOKKOS_LAMBDA(int c, double& s) { s += stored(c); }, elastic);
+  for (const auto& load : wall_loads_) elastic += load.elastic;
+  e.elastic = elastic;
+  return e;
+}
+
+template <int Dim>
+int Simulation<Dim>::touching_contacts() const {
+  auto touching = contacts_.touching;
+  int count = 0;
+  Kokkos::parallel_reduce("touching", contacts_.count, KOKKOS_LAMBDA(int c, int& s) { s += touching(c); }, count);
+  return count;
+}
+
+template <int Dim>
+double Simulation<Dim>::coordination() const {
+  return 2.0 * touching_contacts() / particles_.count;
+}
+
+template <int Dim>
+double Simulation<Dim>::mean_overlap() const {
+  auto first = contacts_.first; auto second = contacts_.second; auto touching = contacts_.touching;
+  auto x = particles_.x; auto radius = particles_.radius;
+  double sum = 0.0;
+  Kokkos::parallel_reduce("mean_overlap", contacts_.count, KOKKOS_LAMBDA(int c, double& s) {
+    if (!touching(c)) return;
+    const double d = norm(load<Dim>(x, second(c)) - load<Dim>(x, first(c)));
+    s += radius(first(c)) + radius(second(c)) - d;
+  }, sum);
+  const int touching_count = touching_contacts();
+  return touching_count > 0 ? sum / touching_count : 0.0;
+}
+
+template <int Dim>
+double Simulation<Dim>::unbalanced_force_ratio() const {
+  auto force = particles_.force;
+  double unbalanced = 0.0;
+  Kokkos::parallel_reduce("unbalanced", particles_.count, KOKKOS_LAMBDA(int i, double& s) {
+    s += norm(load<Dim>(force, i));
+  }, unbalanced);
+  auto magnitude = contacts_.force_magnitude;
+  auto touching = contacts_.touching;
+  double contact = 0.0;
+  Kokkos::parallel_reduce("contact_force", contacts_.count, KOKKOS_LAMBDA(int c, double& s) {
+    if (touching(c)) s += magnitude(c);
+  }, contact);
+  const int touching_count = touching_contacts();
+  if (touching_count == 0 || contact == 0.0) return unbalanced > 0.0 ? 1.0 : 0.0;
+  return (unbalanced / particles_.count) / (contact / touching_count);
+}
+
+template double critical_time_step<2>(const Particles<2>&, const ContactStore<2>&, const WallSet<2>&, const ContactLaw&, double);
+template double critical_time_step<3>(const Particles<3>&, const ContactStore<3>&, const WallSet<3>&, const ContactLaw&, double);
+template class Simulation<2>;
+template class Simulation<3>;
+
+}  // namespace fjdem

@@ -1,0 +1,91 @@
+#!/usr/bin/env bash
+# Sets up a fresh Debian 12 machine for fjdem and builds it.
+#   scripts/setup.sh            install packages, build Kokkos (Serial, Serial+OpenMP), build fjdem
+# Environment:
+#   FJDEM_CACHE   where Kokkos source and builds are cached (default ~/.cache/fjdem)
+#   Kokkos_ROOT   use this installed Kokkos (e.g. a CUDA build) instead of building one;
+#                 then only build/custom is made
+#   KOKKOS_SRC    build Kokkos from this source folder instead of Debian's trilinos source package
+#   FJDEM_BUILD_TYPE  CMake build type (default Release)
+set -euo pipefail
+
+repo=$(cd "$(dirname "$0")/.." && pwd)
+cache=${FJDEM_CACHE:-$HOME/.cache/fjdem}
+build_type=${FJDEM_BUILD_TYPE:-Release}
+jobs=$(nproc)
+mkdir -p "$cache"
+
+as_root() { if [ "$(id -u)" = 0 ]; then "$@"; else sudo "$@"; fi; }
+
+packages=(build-essential cmake libeigen3-dev libhdf5-dev hdf5-tools catch2 libcli11-dev
+          libtomlplusplus-dev ca-certificates xz-utils)
+missing=()
+for p in "${packages[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if [ ${#missing[@]} -gt 0 ]; then
+  echo "setup: installing ${missing[*]}"
+  as_root apt-get update -q
+  as_root env DEBIAN_FRONTEND=noninteractive apt-get install -y -q --no-install-recommends "${missing[@]}"
+fi
+
+# Kokkos source: Debian packs Kokkos 3.4 inside the trilinos source package. Its binary package
+# is Serial-only and its CMake export is broken, so we build the source ourselves, once.
+fetch_kokkos_source() {
+  local src_dir=$cache/kokkos-src
+  if [ -f "$src_dir/CMakeLists.txt" ]; then echo "$src_dir"; return; fi
+  local apt_dir=$cache/apt
+  mkdir -p "$apt_dir/lists/partial" "$apt_dir/cache/archives/partial" "$apt_dir/download"
+  # A private deb-src list derived from the system's own sources; /etc is not touched.
+  local sys_sources=/etc/apt/sources.list.d/debian.sources
+  if [ -f "$sys_sources" ]; then
+    sed 's/^Types: deb$/Types: deb-src/' "$sys_sources" > "$apt_dir/src.sources"
+  else
+    grep '^deb ' /etc/apt/sources.list | sed 's/^deb /deb-src /' > "$apt_dir/src.list"
+  fi
+  local list_file
+  list_file=$(ls "$apt_dir"/src.sources "$apt_dir"/src.list 2>/dev/null | head -1)
+  local opts=(-o "Dir::Etc::SourceList=$list_file" -o Dir::Etc::SourceParts=/dev/null
+              -o "Dir::State::Lists=$apt_dir/lists" -o "Dir::Cache=$apt_dir/cache")
+  apt-get "${opts[@]}" update -q >&2
+  (cd "$apt_dir/download" && apt-get "${opts[@]}" source --download-only trilinos >&2)
+  local tarball
+  tarball=$(ls "$apt_dir"/download/trilinos_*.orig.tar.* | head -1)
+  local top
+  top=$(tar -tf "$tarball" | head -1 | cut -d/ -f1)
+  mkdir -p "$cache/extract"
+  tar -xf "$tarball" -C "$cache/extract" "$top/packages/kokkos"
+  rm -rf "$src_dir"
+  mv "$cache/extract/$top/packages/kokkos" "$src_dir"
+  rm -rf "$cache/extract" "$apt_dir/download"
+  echo "$src_dir"
+}
+
+build_kokkos() {  # name, extra cmake args...
+  local name=$1; shift
+  local prefix=$cache/kokkos-$name
+  if [ -f "$prefix/.complete" ]; then return; fi
+  local src=${KOKKOS_SRC:-$(fetch_kokkos_source)}
+  echo "setup: building Kokkos ($name) from $src"
+  rm -rf "$cache/build-kokkos-$name" "$prefix"
+  cmake -S "$src" -B "$cache/build-kokkos-$name" -DCMAKE_BUILD_TYPE=Release \
+    -DCMAKE_INSTALL_PREFIX="$prefix" -DCMAKE_CXX_STANDARD=17 -DKokkos_ENABLE_SERIAL=ON "$@" >/dev/null
+  cmake --build "$cache/build-kokkos-$name" -j "$jobs" >/dev/null
+  cmake --install "$cache/build-kokkos-$name" >/dev/null
+  rm -rf "$cache/build-kokkos-$name"
+  touch "$prefix/.complete"
+}
+
+build_fjdem() {  # build dir, Kokkos prefix
+  cmake -S "$repo" -B "$1" -DCMAKE_BUILD_TYPE="$build_type" -DKokkos_ROOT="$2" >/dev/null
+  cmake --build "$1" -j "$jobs"
+}
+
+if [ -n "${Kokkos_ROOT:-}" ]; then
+  build_fjdem "$repo/build/custom" "$Kokkos_ROOT"
+else
+  build_kokkos serial
+  build_kokkos openmp -DKokkos_ENABLE_OPENMP=ON
+  build_fjdem "$repo/build/serial" "$cache/kokkos-serial"
+  build_fjdem "$repo/build/openmp" "$cache/kokkos-openmp"
+fi
