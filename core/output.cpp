@@ -8,6 +8,7 @@
 #include <ctime>
 #include <filesystem>
 #include <iostream>
+#include <limits>
 #include <map>
 #include <set>
 
@@ -22,6 +23,10 @@ constexpr hsize_t kRowsPerChunk = 1024;
 constexpr hsize_t kFramesPerChunk = 64;
 // HDF5 refuses chunks of 4 GiB or more.
 constexpr hsize_t kMaxChunkBytes = 0xFFFFFFFFull;
+
+// Fill values of the appendable datasets: what an entry extended but never written reads as.
+const double kMissing = std::numeric_limits<double>::quiet_NaN();
+const std::int64_t kMissingStep = -1;
 
 const std::set<std::string> kReservedGroups = {"meta", "scene", "specimen", "frames"};
 
@@ -266,9 +271,11 @@ struct OutputFile::Impl {
   }
 
   // An empty dataset of shape (0, record...) that grows along its first dimension.
+  // Entries that a killed run had extended but not yet written read as `fill` (NaN, or -1 for
+  // steps), so that a reader can tell them from data (docs/output.md, After a kill).
   Series create_series(hid_t parent, const std::string& name, const std::string& full,
-                       hid_t file_type, const std::vector<hsize_t>& record, hsize_t chunk_entries,
-                       bool compress) {
+                       hid_t file_type, hid_t fill_type, const void* fill,
+                       const std::vector<hsize_t>& record, hsize_t chunk_entries, bool compress) {
     const std::string what = "create dataset " + full;
     std::vector<hsize_t> dims{0}, max_dims{H5S_UNLIMITED}, chunk{chunk_entries};
     for (hsize_t d : record) {
@@ -280,6 +287,7 @@ struct OutputFile::Impl {
     Hid space(check(H5Screate_simple(rank, dims.data(), max_dims.data()), what), H5Sclose);
     Hid properties(check(H5Pcreate(H5P_DATASET_CREATE), what), H5Pclose);
     check(H5Pset_chunk(properties.get(), rank, chunk.data()), what);
+    check(H5Pset_fill_value(properties.get(), fill_type, fill), what);
     if (compress && H5Zfilter_avail(H5Z_FILTER_DEFLATE) > 0) {
       unsigned config = 0;
       if (H5Zget_filter_info(H5Z_FILTER_DEFLATE, &config) >= 0 &&
@@ -450,7 +458,8 @@ void OutputFile::define_table(const std::string& table, const std::vector<std::s
   m.write_attribute(group.get(), "/" + table, "columns", columns);
   for (const auto& column : columns) {
     t.columns.push_back(m.create_series(group.get(), column, "/" + table + "/" + column,
-                                        H5T_IEEE_F64LE, {}, kRowsPerChunk, false));
+                                        H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, &kMissing, {},
+                                        kRowsPerChunk, false));
   }
   t.pending.resize(columns.size());
   m.tables.emplace(table, std::move(t));
@@ -478,15 +487,16 @@ void OutputFile::define_frames(std::size_t particles, const std::vector<FrameFie
     }
   }
   Hid group = m.create_group(m.file.get(), "frames", "/frames");
-  m.step = m.create_series(group.get(), "step", "/frames/step", H5T_STD_I64LE, {},
-                           kFramesPerChunk, false);
-  m.time = m.create_series(group.get(), "time", "/frames/time", H5T_IEEE_F64LE, {},
-                           kFramesPerChunk, false);
+  m.step = m.create_series(group.get(), "step", "/frames/step", H5T_STD_I64LE,
+                           H5T_NATIVE_INT64, &kMissingStep, {}, kFramesPerChunk, false);
+  m.time = m.create_series(group.get(), "time", "/frames/time", H5T_IEEE_F64LE,
+                           H5T_NATIVE_DOUBLE, &kMissing, {}, kFramesPerChunk, false);
   for (const auto& field : fields) {
     std::vector<hsize_t> record{particles};
     if (field.components > 1) record.push_back(static_cast<hsize_t>(field.components));
     m.field_series.push_back(m.create_series(group.get(), field.name, "/frames/" + field.name,
-                                             H5T_IEEE_F64LE, record, 1, true));
+                                             H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, &kMissing,
+                                             record, 1, true));
   }
   m.particles = particles;
   m.fields = fields;
@@ -534,7 +544,8 @@ void OutputFile::append_frame(std::int64_t step, double time,
                " values, expected " + std::to_string(expected));
     }
   }
-  // step and time last: a reader counting frames by /frames/step sees only complete ones.
+  // A kill before the flush below may leave these datasets of different lengths, with entries
+  // that read as the fill value; readers keep the complete frames (docs/output.md, After a kill).
   for (std::size_t f = 0; f < data.size(); ++f) {
     m.append(m.field_series[f], 1, H5T_NATIVE_DOUBLE, data[f].data());
   }

@@ -10,6 +10,7 @@
 #include <fstream>
 #include <limits>
 #include <map>
+#include <optional>
 #include <set>
 #include <sstream>
 #include <variant>
@@ -76,6 +77,7 @@ const Key kKeys[] = {
     {FJDEM_KEY(specimen.expansion_steps), at_least(1)},
     {FJDEM_KEY(specimen.max_relax_steps), at_least(0)},
     {FJDEM_KEY(specimen.relax_force_ratio), above(0)},
+    {FJDEM_KEY(specimen.locked_in_stress), at_least(0), "Pa"},
     {FJDEM_KEY(specimen.remove_floaters)},
     {FJDEM_KEY(specimen.load_from)},
 
@@ -244,16 +246,17 @@ std::string allowed_text(const Key& key) {
   return std::visit(Describe{key, range, unit}, field_of(key));
 }
 
-bool is_choice(const std::string& value, const std::string& choices) {
+std::vector<std::string> split(const std::string& text, char separator) {
+  std::vector<std::string> parts;
   std::size_t start = 0;
-  while (start <= choices.size()) {
-    std::size_t end = choices.find('|', start);
-    if (end == std::string::npos) end = choices.size();
-    if (choices.compare(start, end - start, value) == 0 && value.size() == end - start)
-      return true;
-    start = end + 1;
-  }
-  return false;
+  for (std::size_t end; (end = text.find(separator, start)) != std::string::npos; start = end + 1)
+    parts.push_back(text.substr(start, end - start));
+  parts.push_back(text.substr(start));
+  return parts;
+}
+
+bool contains(const std::vector<std::string>& names, const std::string& name) {
+  return std::find(names.begin(), names.end(), name) != names.end();
 }
 
 // ---- Reading -------------------------------------------------------------------------------
@@ -281,15 +284,24 @@ std::vector<std::string> keys_of(const std::string& section) {
   return names;
 }
 
-bool contains(const std::vector<std::string>& names, const std::string& name) {
-  return std::find(names.begin(), names.end(), name) != names.end();
-}
-
 std::string joined(const std::vector<std::string>& names, const char* before = "",
                    const char* after = "") {
   std::string out;
   for (const std::string& n : names) out += (out.empty() ? "" : ", ") + (before + n + after);
   return out;
+}
+
+// A finite float or an integer, as a double.
+std::optional<double> number(const toml::node& node) {
+  double v = 0;
+  if (auto* f = node.as_floating_point()) {
+    v = f->get();
+  } else if (auto* i = node.as_integer()) {
+    v = static_cast<double>(i->get());
+  } else {
+    return std::nullopt;
+  }
+  return std::isfinite(v) ? std::optional<double>(v) : std::nullopt;
 }
 
 struct Reader {
@@ -322,32 +334,29 @@ struct Reader {
                               const std::string& other) const {
     auto key_at = given.find(key);
     auto other_at = given.find(other);
-    std::string where = key_at == given.end() ? source_name : key_at->second;
-    std::string suffix = key_at == given.end() ? " (default)" : "";
+    std::string where = source_name, value = value_text(key_named(key), scene) + " (default)";
+    if (key_at != given.end()) {
+      where = key_at->second;
+      value = node_text(*root.at_path(key).node());
+    }
     std::string other_where = other_at == given.end() ? "default" : other_at->second;
-    throw InputError(where + ": " + key + " = " + value_text(key_named(key), scene) + suffix +
-                     ": " + message + " (" + other + " = " +
+    throw InputError(where + ": " + key + " = " + value + ": " + message + " (" + other + " = " +
                      value_text(key_named(other), scene) + ", " + other_where + ")");
   }
 
+  [[noreturn]] void reject(const Key& key, const toml::node& node) const {
+    fail(key.name, node, "must be " + allowed_text(key));
+  }
+
   void read(const Key& key, const toml::node& node, double& out) const {
-    double v = 0;
-    if (auto* f = node.as_floating_point()) {
-      v = f->get();
-    } else if (auto* i = node.as_integer()) {
-      v = static_cast<double>(i->get());
-    } else {
-      fail(key.name, node, "must be " + allowed_text(key));
-    }
-    if (!std::isfinite(v) || !key.range.contains(v))
-      fail(key.name, node, "must be " + allowed_text(key));
-    out = v;
+    std::optional<double> v = number(node);
+    if (!v || !key.range.contains(*v)) reject(key, node);
+    out = *v;
   }
 
   void read(const Key& key, const toml::node& node, int& out) const {
     auto* i = node.as_integer();
-    if (!i || !key.range.contains(static_cast<double>(i->get())))
-      fail(key.name, node, "must be " + allowed_text(key));
+    if (!i || !key.range.contains(static_cast<double>(i->get()))) reject(key, node);
     if (i->get() > INT_MAX || i->get() < INT_MIN)
       fail(key.name, node, "must be " + allowed_text(key) + " and at most " +
                                std::to_string(INT_MAX));
@@ -356,39 +365,32 @@ struct Reader {
 
   void read(const Key& key, const toml::node& node, std::uint64_t& out) const {
     auto* i = node.as_integer();
-    if (!i || !key.range.contains(static_cast<double>(i->get())))
-      fail(key.name, node, "must be " + allowed_text(key));
+    if (!i || !key.range.contains(static_cast<double>(i->get()))) reject(key, node);
     out = static_cast<std::uint64_t>(i->get());
   }
 
   void read(const Key& key, const toml::node& node, bool& out) const {
     auto* b = node.as_boolean();
-    if (!b) fail(key.name, node, "must be " + allowed_text(key));
+    if (!b) reject(key, node);
     out = b->get();
   }
 
   void read(const Key& key, const toml::node& node, std::string& out) const {
     auto* s = node.as_string();
-    if (!s || (*key.choices && !is_choice(s->get(), key.choices)) ||
+    if (!s || (*key.choices && !contains(split(key.choices, '|'), s->get())) ||
         (key.non_empty && s->get().empty()))
-      fail(key.name, node, "must be " + allowed_text(key));
+      reject(key, node);
     out = s->get();
   }
 
   void read(const Key& key, const toml::node& node, std::array<double, 3>& out) {
     auto* a = node.as_array();
-    if (!a || a->size() < 2 || a->size() > 3) fail(key.name, node, "must be " + allowed_text(key));
+    if (!a || a->size() < 2 || a->size() > 3) reject(key, node);
     std::array<double, 3> v{0.0, 0.0, 0.0};
     for (std::size_t i = 0; i < a->size(); ++i) {
-      const toml::node& element = *a->get(i);
-      if (auto* f = element.as_floating_point()) {
-        v[i] = f->get();
-      } else if (auto* n = element.as_integer()) {
-        v[i] = static_cast<double>(n->get());
-      } else {
-        fail(key.name, node, "must be " + allowed_text(key));
-      }
-      if (!std::isfinite(v[i])) fail(key.name, node, "must be " + allowed_text(key));
+      std::optional<double> component = number(*a->get(i));
+      if (!component || !key.range.contains(*component)) reject(key, node);
+      v[i] = *component;
     }
     out = v;
     gravity_length = a->size();
@@ -442,11 +444,15 @@ struct Reader {
       smallest = "specimen.depth";
       size = sp.depth;
     }
-    if (sp.mean_radius * kMinRadiiAcross > size)
+    // The slack keeps a size of exactly 10 radii, written in decimal, from failing by round-off.
+    if (sp.mean_radius * kMinRadiiAcross > size * (1 + 1e-12)) {
+      char limit[32];
+      std::snprintf(limit, sizeof limit, "%g", size / kMinRadiiAcross);
       fail_pair(scene, "specimen.mean_radius",
-                "must be <= " + format_real(size / kMinRadiiAcross) +
+                std::string("must be <= ") + limit +
                     " m so that the specimen is at least 10 radii across",
                 smallest);
+    }
 
     if (scene.loading.mode == "triaxial" && !(scene.loading.confining_stress > 0))
       fail_pair(scene, "loading.confining_stress", "must be > 0 (Pa) for a triaxial test",
@@ -476,13 +482,8 @@ toml::table override_value(const std::string& text) {
 void apply_override(Reader& reader, const std::string& text) {
   auto eq = text.find('=');
   std::string path = eq == std::string::npos ? "" : trim(text.substr(0, eq));
-  std::vector<std::string> parts;
-  for (std::size_t start = 0; !path.empty() && start <= path.size();) {
-    std::size_t dot = std::min(path.find('.', start), path.size());
-    parts.push_back(path.substr(start, dot - start));
-    start = dot + 1;
-  }
-  bool well_formed = !parts.empty();
+  std::vector<std::string> parts = split(path, '.');
+  bool well_formed = eq != std::string::npos;
   for (const std::string& part : parts) well_formed = well_formed && !part.empty();
   if (!well_formed)
     throw InputError("--set \"" + text +

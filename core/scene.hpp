@@ -20,6 +20,7 @@ struct SpecimenParams {
   int expansion_steps = 4000;       // steps over which radii grow to final
   int max_relax_steps = 40000;      // relaxation after growth
   double relax_force_ratio = 1e-3;  // stop when mean unbalanced / mean contact force is below
+  double locked_in_stress = 1e5;    // Pa, walls servo to this isotropic stress while relaxing; 0 = fixed walls
   bool remove_floaters = false;
   std::string load_from;            // an HDF5 file with a packed specimen to reuse
 };

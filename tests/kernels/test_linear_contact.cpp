@@ -1,0 +1,87 @@
+#include <catch2/catch.hpp>
+
+#include <cmath>
+
+#include "core/simulation.hpp"
+
+using namespace fjdem;
+
+namespace {
+
+template <int Dim>
+Particles<Dim> two_particles(double r, double gap, double speed) {
+  Particles<Dim> p(2);
+  auto x = Kokkos::create_mirror_view(p.x);
+  auto v = Kokkos::create_mirror_view(p.v);
+  auto radius = Kokkos::create_mirror_view(p.radius);
+  Kokkos::deep_copy(x, 0.0);
+  Kokkos::deep_copy(v, 0.0);
+  x(1, 0) = 2 * r + gap;
+  v(0, 0) = speed;
+  v(1, 0) = -speed;
+  radius(0) = radius(1) = r;
+  Kokkos::deep_copy(p.x, x);
+  Kokkos::deep_copy(p.v, v);
+  Kokkos::deep_copy(p.radius, radius);
+  assign_mass(p, 2500.0);
+  return p;
+}
+
+template <int Dim>
+void head_on_collision() {
+  const double r = 1e-3, speed = 0.05;
+  auto p = two_particles<Dim>(r, 1e-6, speed);
+  SimulationConfig config;
+  config.law.friction = 0.0;
+  const double kn = pair_normal_stiffness<Dim>(r, r, config.law);
+  const double m = 2500.0 * particle_volume<Dim>(r);
+  const double duration = kPi * std::sqrt(0.5 * m / kn);
+  config.fixed_dt = duration / 1000.0;
+  Simulation<Dim> sim(p, WallSet<Dim>{}, config);
+
+  double start = -1, end = -1;
+  while (sim.time() < 3 * duration) {
+    sim.step();
+    const bool touching = sim.touching_contacts() == 1;
+    if (touching && start < 0) start = sim.time();
+    if (!touching && start >= 0 && end < 0) end = sim.time();
+  }
+  REQUIRE(start > 0);
+  REQUIRE(end > start);
+  // Contact onset and loss are seen at whole steps: the measured duration is within 2 dt.
+  CHECK(std::fabs((end - start) - duration) <= 2.0 * config.fixed_dt);
+  auto v = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p.v);
+  const double restitution = (v(1, 0) - v(0, 0)) / (2 * speed);
+  // Velocity Verlet on a linear spring: the energy error is O((w dt)^2) ~ 1e-5 here.
+  CHECK(restitution == Approx(1.0).margin(1e-4));
+  CHECK(v(0, 0) == Approx(-speed).epsilon(1e-4));
+}
+
+}  // namespace
+
+TEST_CASE("two disks colliding head-on separate after pi sqrt(m*/k) with restitution 1", "[contact][2d]") {
+  head_on_collision<2>();
+}
+
+TEST_CASE("two spheres colliding head-on separate after pi sqrt(m*/k) with restitution 1", "[contact][3d]") {
+  head_on_collision<3>();
+}
+
+TEST_CASE("Coulomb limit: the shear force of a sliding contact is mu times the normal force", "[contact]") {
+  ContactLaw law;
+  law.friction = 0.3;
+  const double kn = 1e6, gap = -1e-6, dt = 1e-6;
+  Vec<3> n{{0, 0, 1}}, du{{1.0, 0.5, 0}};
+  Vec<3> fs = Vec<3>::zero();
+  ContactForce<3> f{};
+  for (int s = 0; s < 1000; ++s) f = linear_contact_law<3>(n, gap, du, kn, 1.0, law, dt, fs);
+  const double normal = kn * 1e-6;
+  CHECK(norm(fs) == Approx(0.3 * normal).epsilon(1e-12));
+  // The shear force opposes the sliding direction.
+  CHECK(dot(fs, du) < 0);
+  CHECK(f.dissipated > 0);
+  // Separated surfaces: no force, history cleared.
+  f = linear_contact_law<3>(n, 1e-9, du, kn, 1.0, law, dt, fs);
+  CHECK(norm(f.on_b) == 0.0);
+  CHECK(norm(fs) == 0.0);
+}
