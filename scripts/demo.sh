@@ -1,0 +1,9 @@
+#!/usr/bin/env bash
+# Sets up a fresh Debian 12 machine (packages, Kokkos, fjdem) and runs the default scene.
+set -euo pipefail
+repo=$(cd "$(dirname "$0")/.." && pwd)
+bash "$repo/scripts/setup.sh"
+export OMP_NUM_THREADS=${OMP_NUM_THREADS:-$(nproc)} OMP_PROC_BIND=spread OMP_PLACES=threads
+fjdem=$repo/build/openmp/fjdem
+[ -x "$fjdem" ] || fjdem=$repo/build/custom/fjdem
+"$fjdem" run "$repo/scenes/default.toml" --output "${FJDEM_OUTPUT:-$repo/build/default.h5}" "$@"
