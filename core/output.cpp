@@ -21,6 +21,10 @@ namespace {
 constexpr hsize_t kRowsPerChunk = 1024;
 // Entries per chunk of /frames/step and /frames/time.
 constexpr hsize_t kFramesPerChunk = 64;
+// Metadata is allocated in pages of this size, so that no piece of it straddles a page of the
+// operating system: a write() cut short by SIGKILL stops at such a page boundary, and a piece
+// of metadata cut in two would fail its checksum for every later reader (docs/output.md).
+constexpr hsize_t kFilePageBytes = 4096;
 // HDF5 refuses chunks of 4 GiB or more.
 constexpr hsize_t kMaxChunkBytes = 0xFFFFFFFFull;
 
@@ -365,8 +369,14 @@ OutputFile::OutputFile(const std::string& path, const Scene& scene, const RunInf
       H5Pset_libver_bounds(access_list.get(), H5F_LIBVER_LATEST, H5F_LIBVER_LATEST) < 0) {
     impl_->fail("set up the file access properties");
   }
-  impl_->file =
-      Hid(H5Fcreate(path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, access_list.get()), H5Fclose);
+  Hid creation_list(H5Pcreate(H5P_FILE_CREATE), H5Pclose);
+  if (!creation_list.valid() ||
+      H5Pset_file_space_strategy(creation_list.get(), H5F_FSPACE_STRATEGY_PAGE, 0, 1) < 0 ||
+      H5Pset_file_space_page_size(creation_list.get(), kFilePageBytes) < 0) {
+    impl_->fail("set up the file creation properties");
+  }
+  impl_->file = Hid(
+      H5Fcreate(path.c_str(), H5F_ACC_TRUNC, creation_list.get(), access_list.get()), H5Fclose);
   if (!impl_->file.valid()) throw InputError(key + "cannot create the file: " + hdf5_message());
   const hid_t file = impl_->file.get();
 

@@ -1,6 +1,8 @@
 #include "simulation.hpp"
 
+#include <algorithm>
 #include <cmath>
+#include <tuple>
 #include <sstream>
 
 #include "errors.hpp"
@@ -21,7 +23,10 @@ double critical_time_step(const Particles<Dim>& p, const ContactStore<Dim>& s, c
       const int c = entries(e) >> 1;
       const double kn = pair_normal_stiffness<Dim>(radius(first(c)), radius(second(c)), law);
       kn_sum += kn;
-      rot_sum += kn / law.stiffness_ratio * radius(i) * radius(i);
+      // Shear springs at the contact plus the bending stiffness of the interface,
+      // kn sum Ae re^2 = kn A Rbar^2 / 3 (segment) or / 4 (disk).
+      const double rbar = law.radius_multiplier * compat::min(radius(first(c)), radius(second(c)));
+      rot_sum += kn / law.stiffness_ratio * radius(i) * radius(i) + kn * rbar * rbar / (Dim == 2 ? 3.0 : 4.0);
     }
     const Vec<Dim> xi = load<Dim>(x, i);
     for (int w = 0; w < walls.count; ++w) {
@@ -58,12 +63,130 @@ Simulation<Dim>::Simulation(Particles<Dim> particles, WallSet<Dim> walls, const 
   wall_partial_ = Kokkos::View<double***>("wall_partial", n, kMaxWalls, WallColumn<Dim>::kCount);
   wall_block_sums_ = Kokkos::View<double***>("wall_block_sums", (n + kWallBlock - 1) / kWallBlock, kMaxWalls,
                                              WallColumn<Dim>::kCount);
+  if (config_.flat_joints) cracks_ = CrackBuffer<Dim>(config_.crack_capacity);
   neighbors_.build(particles_, contacts_);
-  remap_contact_history(contacts_);
-  check_bounds();
+  after_rebuild();
   update_time_step();
   evaluate_forces(0.0);  // forces at t = 0; no shear increment
   energy_.initial = kinetic_energy(particles_) + energy().elastic;
+}
+
+template <int Dim>
+void Simulation<Dim>::after_rebuild() {
+  remap_contact_history(contacts_);
+  if (config_.flat_joints) {
+    const int before = joint_counts().joints;
+    if (joints_.is_joint.extent(0) == 0)
+      joints_ = allocate_flat_joints<Dim>(contacts_.count, config_.joint_law.element_count(Dim));
+    else
+      remap_flat_joints(joints_, contacts_.previous_index);
+    const int after = joint_counts().joints;
+    if (after < before)
+      throw RuntimeError(std::to_string(before - after) + " flat joint(s) left the neighbour list at step " +
+                         std::to_string(step_) + ": particles moved apart faster than the skin allows");
+  }
+  check_bounds();
+}
+
+template <int Dim>
+JointCounts Simulation<Dim>::joint_counts() const {
+  JointCounts counts;
+  if (!config_.flat_joints || joints_.is_joint.extent(0) == 0) return counts;
+  auto is_joint = joints_.is_joint;
+  auto state = joints_.state;
+  const int elements = static_cast<int>(state.extent(1));
+  int joints = 0, bonded_joints = 0;
+  long bonded = 0;
+  const int n = static_cast<int>(is_joint.extent(0));
+  Kokkos::parallel_reduce("joint_counts", n, KOKKOS_LAMBDA(int c, int& j, int& bj) {
+    if (!is_joint(c)) return;
+    ++j;
+    for (int e = 0; e < elements; ++e)
+      if (state(c, e) == kBonded) { ++bj; break; }
+  }, joints, bonded_joints);
+  Kokkos::parallel_reduce("bonded_elements", n, KOKKOS_LAMBDA(int c, long& b) {
+    if (!is_joint(c)) return;
+    for (int e = 0; e < elements; ++e) b += state(c, e) == kBonded;
+  }, bonded);
+  counts.joints = joints;
+  counts.bonded_joints = bonded_joints;
+  counts.bonded_elements = bonded;
+  return counts;
+}
+
+namespace {
+// A counter-based random number in [0, 1) for a pair: the same on every backend and order.
+KOKKOS_INLINE_FUNCTION double pair_uniform(std::uint64_t seed, int a, int b) {
+  std::uint64_t z = seed ^ ((static_cast<std::uint64_t>(a) << 32) | static_cast<std::uint32_t>(b));
+  z += 0x9e3779b97f4a7c15ULL;  // splitmix64
+  z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
+  z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
+  z ^= z >> 31;
+  return static_cast<double>(z >> 11) * 0x1.0p-53;
+}
+}  // namespace
+
+template <int Dim>
+JointCounts Simulation<Dim>::install_flat_joints(const JointInstallation& how) {
+  if (!config_.flat_joints) throw InputError("flat joints are not enabled in this simulation");
+  auto j = joints_;
+  auto first = contacts_.first; auto second = contacts_.second; auto shear = contacts_.shear_force;
+  auto x = particles_.x; auto radius = particles_.radius;
+  const int elements = config_.joint_law.element_count(Dim);
+  Kokkos::parallel_for("install_flat_joints", contacts_.count, KOKKOS_LAMBDA(int c) {
+    const int a = first(c), b = second(c);
+    const double gap = norm(load<Dim>(x, b) - load<Dim>(x, a)) - radius(a) - radius(b);
+    if (gap >= how.installation_gap) return;
+    j.is_joint(c) = 1;
+    const bool bonded = pair_uniform(how.seed, a, b) < how.bonded_fraction;
+    for (int e = 0; e < elements; ++e) {
+      j.state(c, e) = bonded ? kBonded : kUnbonded;
+      // Notional surfaces made parallel: no force at installation (gapped elements open by g0).
+      j.gap(c, e) = bonded || how.slit ? 0.0 : how.initial_gap;
+      j.normal_force(c, e) = 0.0;
+      for (int k = 0; k < Dim - 1; ++k) j.shear_force(c, e * (Dim - 1) + k) = 0.0;
+    }
+    for (int k = 0; k < static_cast<int>(j.frame.extent(1)); ++k) j.frame(c, k) = 0.0;  // chosen at first use
+    for (int k = 0; k < Dim; ++k) shear(c, k) = 0.0;
+  });
+  evaluate_forces(0.0);
+  update_time_step();
+  return joint_counts();
+}
+
+template <int Dim>
+std::vector<Crack> Simulation<Dim>::drain_cracks() {
+  std::vector<Crack> out;
+  if (!config_.flat_joints) return out;
+  int count = 0;
+  Kokkos::deep_copy(count, cracks_.count);
+  if (count == 0) return out;
+  if (count > cracks_.capacity)
+    throw RuntimeError(std::to_string(count) + " cracks between two drains exceed the crack buffer (" +
+                       std::to_string(cracks_.capacity) + "): sample more often (output.sample_interval)");
+  auto step = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), cracks_.step);
+  auto time = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), cracks_.time);
+  auto type = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), cracks_.type);
+  auto position = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), cracks_.position);
+  auto where = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), cracks_.where);
+  out.resize(count);
+  for (int k = 0; k < count; ++k) {
+    Crack& c = out[k];
+    c.step = step(k);
+    c.time = time(k);
+    c.type = type(k);
+    for (int d = 0; d < 3; ++d) c.position[d] = d < Dim ? position(k, d) : 0.0;
+    c.first = where(k, 0);
+    c.second = where(k, 1);
+    c.element = where(k, 2);
+  }
+  // Within a step the order of atomic slots is free; sorting makes the record deterministic.
+  std::sort(out.begin(), out.end(), [](const Crack& a, const Crack& b) {
+    return std::tie(a.step, a.first, a.second, a.element) < std::tie(b.step, b.first, b.second, b.element);
+  });
+  Kokkos::deep_copy(cracks_.count, 0);
+  cracks_drained_ += count;
+  return out;
 }
 
 template <int Dim>
@@ -103,7 +226,14 @@ void Simulation<Dim>::check_bounds() const {
 
 template <int Dim>
 void Simulation<Dim>::evaluate_forces(double dt) {
-  energy_.slip_and_viscous += compute_linear_contacts(particles_, contacts_, config_.law, dt);
+  if (config_.flat_joints) {
+    const auto lost = compute_contacts_with_joints(particles_, contacts_, joints_, cracks_, config_.joint_law,
+                                                   config_.law, dt, step_ + (dt > 0.0 ? 1 : 0), time_ + dt);
+    energy_.slip_and_viscous += lost.slip;
+    energy_.bond_breakage += lost.breakage;
+  } else {
+    energy_.slip_and_viscous += compute_linear_contacts(particles_, contacts_, config_.law, dt);
+  }
   Vec<Dim> gravity;
   for (int k = 0; k < Dim; ++k) gravity[k] = config_.gravity[k];
   gather_contact_forces(particles_, contacts_, gravity);
@@ -126,7 +256,7 @@ void Simulation<Dim>::evaluate_forces(double dt) {
 
 template <int Dim>
 void Simulation<Dim>::refresh_forces() {
-  if (neighbors_.update_if_needed(particles_, contacts_)) remap_contact_history(contacts_);
+  if (neighbors_.update_if_needed(particles_, contacts_)) after_rebuild();
   evaluate_forces(0.0);
 }
 
@@ -156,8 +286,7 @@ void Simulation<Dim>::step() {
   }
 
   if (neighbors_.update_if_needed(particles_, contacts_)) {
-    remap_contact_history(contacts_);
-    check_bounds();
+    after_rebuild();
     update_time_step();
   }
   evaluate_forces(dt);

@@ -1,9 +1,11 @@
 // The time loop: one velocity-Verlet step over particles, contacts and walls.
 #pragma once
 #include <array>
+#include <cstdint>
 #include <vector>
 
 #include "contacts.hpp"
+#include "kernels/flat_joint.hpp"
 #include "kernels/linear_contact.hpp"
 #include "kernels/neighbor_search.hpp"
 #include "kernels/walls.hpp"
@@ -20,6 +22,9 @@ struct SimulationConfig {
   double fixed_dt = 0.0;          // s, 0 = automatic
   bool force_dt = false;          // run a fixed dt above the critical one
   std::array<double, 3> gravity{0.0, 0.0, 0.0};
+  bool flat_joints = false;        // joints where installed (install_flat_joints), linear elsewhere
+  FlatJointLaw joint_law;
+  int crack_capacity = 1 << 16;   // crack records between two drains
   // Particles outside this box (m) have escaped; the run stops. Zero size = no check.
   std::array<double, 3> bounds_lo{0.0, 0.0, 0.0}, bounds_hi{0.0, 0.0, 0.0};
 };
@@ -39,12 +44,39 @@ struct EnergyBalance {
   double kinetic = 0, elastic = 0;
   double slip_and_viscous = 0;  // lost in contacts, cumulative
   double damping = 0;           // lost to local damping, cumulative (>= 0)
+  double bond_breakage = 0;     // elastic energy released by broken joint elements, cumulative
   double wall_work = 0;         // done by walls on the particles, cumulative
   double gravity_work = 0;      // cumulative
   double initial = 0;           // kinetic + elastic at the start
   double stored() const { return kinetic + elastic; }
   // Energy not accounted for.
-  double error() const { return stored() + slip_and_viscous + damping - initial - wall_work - gravity_work; }
+  double error() const {
+    return stored() + slip_and_viscous + damping + bond_breakage - initial - wall_work - gravity_work;
+  }
+};
+
+// How flat joints are installed on a packed specimen (spec: flat-joint.md, Installation).
+struct JointInstallation {
+  double installation_gap = 0;  // m, pairs with a surface gap below this get a joint
+  double bonded_fraction = 1;   // phi_B, probability that a joint is bonded
+  double initial_gap = 0;       // m, g0 of the elements of unbonded joints
+  bool slit = false;            // unbonded joints slit (gap 0) instead of gapped
+  std::uint64_t seed = 1;
+};
+
+// One micro-crack, as drained from the device.
+struct Crack {
+  long step;
+  double time;
+  int type;  // CrackType
+  double position[3];
+  int first, second, element;
+};
+
+struct JointCounts {
+  int joints = 0;            // contacts carrying a flat joint
+  int bonded_joints = 0;     // joints with at least one bonded element
+  long bonded_elements = 0;  // intact bonds
 };
 
 template <int Dim>
@@ -80,6 +112,13 @@ class Simulation {
   // Mean overlap of touching contacts (m).
   double mean_overlap() const;
 
+  // Installs flat joints on the current contacts; returns how many.
+  JointCounts install_flat_joints(const JointInstallation& how);
+  JointCounts joint_counts() const;
+  // The cracks since the last drain, sorted by step, then particles and element (deterministic).
+  std::vector<Crack> drain_cracks();
+  long cracks_total() const { return cracks_drained_; }
+
   // Recomputes the critical time step (after radii or stiffness change) and dt when automatic.
   void update_time_step();
   // Forces at the current state without advancing (e.g. after particles were moved by hand).
@@ -88,6 +127,7 @@ class Simulation {
  private:
   void evaluate_forces(double dt);
   void check_bounds() const;
+  void after_rebuild();
 
   Particles<Dim> particles_;
   WallSet<Dim> walls_;
@@ -96,6 +136,9 @@ class Simulation {
   NeighborSearch<Dim> neighbors_;
   Kokkos::View<double***> wall_shear_, wall_partial_, wall_block_sums_;
   std::vector<WallLoad<Dim>> wall_loads_;
+  FlatJointStore<Dim> joints_;
+  CrackBuffer<Dim> cracks_;
+  long cracks_drained_ = 0;
   EnergyBalance energy_;
   double wall_dissipated_ = 0;  // of the last evaluation
   double dt_ = 0, critical_dt_ = 0, time_ = 0;
