@@ -3,6 +3,7 @@
 #include <Kokkos_Core.hpp>
 #include <cstdio>
 #include <iostream>
+#include <sstream>
 
 #include "core/errors.hpp"
 #include "core/laboratory.hpp"
@@ -37,6 +38,9 @@ int main(int argc, char** argv) {
   add_common(run);
   run->add_option("--output,-o", output, "output HDF5 file (default: output.file of the scene)");
   run->add_flag("--quiet,-q", quiet, "no progress line, no warnings");
+  std::string series;
+  run->add_option("--series", series,
+                  "run once per value, packing once, and fit Mohr-Coulomb: --series loading.confining_stress=1e6,3e6,5e6");
   auto* pack = app.add_subcommand("pack", "pack the specimen only and save it (reuse with specimen.load_from)");
   add_common(pack);
   pack->add_option("--output,-o", output, "output HDF5 file (default: output.file of the scene)");
@@ -62,6 +66,18 @@ int main(int argc, char** argv) {
     options.output = output;
     options.quiet = quiet;
     options.pack_only = pack->parsed();
+    if (!series.empty()) {
+      const auto eq = series.find('=');
+      if (eq == std::string::npos || eq == 0 || eq + 1 == series.size())
+        throw fjdem::InputError("--series \"" + series + "\": expected key=value1,value2,...");
+      std::vector<std::string> values;
+      std::stringstream list(series.substr(eq + 1));
+      for (std::string v; std::getline(list, v, ',');) values.push_back(v);
+      const auto runs = fjdem::run_series(scene, series.substr(0, eq), values, options);
+      for (const auto& r : runs) std::cout << fjdem::format_summary(r) << "\n";
+      std::cout << fjdem::format_series(runs) << std::flush;
+      return 0;
+    }
     const auto summary = fjdem::run_scene(scene, options);
     std::cout << fjdem::format_summary(summary) << std::flush;
     return 0;

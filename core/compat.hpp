@@ -38,4 +38,32 @@ inline void fence(const char* label) {
 
 }  // namespace fjdem::compat
 
+
+namespace fjdem::compat {
+
+// N sums reduced together (Kokkos 3.x joins reductions through volatile references, 4.x not).
+template <int N>
+struct SumArray {
+  double v[N];
+  KOKKOS_INLINE_FUNCTION SumArray() {
+    for (int k = 0; k < N; ++k) v[k] = 0.0;
+  }
+  KOKKOS_INLINE_FUNCTION SumArray& operator+=(const SumArray& o) {
+    for (int k = 0; k < N; ++k) v[k] += o.v[k];
+    return *this;
+  }
+  KOKKOS_INLINE_FUNCTION void operator+=(const volatile SumArray& o) volatile {
+    for (int k = 0; k < N; ++k) v[k] += o.v[k];
+  }
+};
+
+}  // namespace fjdem::compat
+
+namespace Kokkos {
+template <int N>
+struct reduction_identity<fjdem::compat::SumArray<N>> {
+  KOKKOS_FORCEINLINE_FUNCTION static fjdem::compat::SumArray<N> sum() { return fjdem::compat::SumArray<N>(); }
+};
+}  // namespace Kokkos
+
 #undef FJDEM_KOKKOS_MATH

@@ -47,7 +47,12 @@ namespace fjdem {
 template <class View>
 View remap_rows(const View& old, const Kokkos::View<int*>& previous, const char* label) {
   const int count = static_cast<int>(previous.extent(0));
-  View fresh(std::string(label), count);
+  View fresh;
+  if constexpr (static_cast<int>(View::rank_dynamic) == 2) {
+    fresh = View(std::string(label), count, old.extent(1));
+  } else {
+    fresh = View(std::string(label), count);
+  }
   if (old.extent(0) == 0) return fresh;
   Kokkos::parallel_for(label, count, KOKKOS_LAMBDA(int c) {
     const int p = previous(c);

@@ -1,9 +1,11 @@
-// A laboratory test from a scene: pack (or load) the specimen, then confine it isotropically and
-// drive the platens (spec: specimen-and-loading.md, Loading), writing the time series.
+// A laboratory test from a scene: pack (or load) the specimen, install flat joints, confine it
+// isotropically and drive the platens (spec: specimen-and-loading.md, Loading), writing the
+// time series and the crack catalogue, and analysing the curve at the end.
 #pragma once
 #include <string>
 #include <vector>
 
+#include "analysis.hpp"
 #include "output.hpp"
 #include "scene.hpp"
 
@@ -19,29 +21,40 @@ struct RunOptions {
 struct RunSummary {
   int dimension = 2;
   std::string output_file;
+  std::string mode;
   std::size_t particles = 0;
-  double porosity = 0, coordination = 0, locked_in_stress = 0, mean_overlap_ratio = 0;
+  double porosity = 0, porosity_target = 0, coordination = 0, locked_in_stress = 0, mean_overlap_ratio = 0;
   int floaters_removed = 0;
+  int joints = 0, bonded_joints = 0;  // installed
+  long bonds_intact = 0, bonds_installed = 0;  // bonded elements
+  long tension_cracks = 0, shear_cracks = 0;
+  double first_crack_strain = -1;  // axial strain of the first crack in the loading stage
   double dt = 0, critical_dt = 0;
   long steps = 0;
   double simulated_time = 0, wall_seconds = 0;
-  std::string mode;
   double confining_stress = 0;
-  double peak_stress = 0;      // axial stress at peak, Pa
-  double strain_at_peak = 0;
-  double secant_modulus = 0;   // E at 50 % of peak, Pa
+  double peak_stress = 0;  // axial stress sigma1 at the peak deviator, Pa
   double final_axial_strain = 0;
   double max_unbalanced_ratio = 0;
   int quasi_static_warnings = 0;
   std::string stop_reason;
-  double energy_error = 0;     // relative to the work done
+  double energy_error = 0;  // relative to the work done
+  CurveAnalysis curve;
 };
 
 RunSummary run_scene(const Scene& scene, const RunOptions& options);
 
-// The columns of the time_series table, in order.
+// Runs the scene once per value of `key` (e.g. loading.confining_stress), packing once; prints
+// nothing, returns the summaries in order. Outputs go to <stem>_<k>.h5.
+std::vector<RunSummary> run_series(const Scene& scene, const std::string& key, const std::vector<std::string>& values,
+                                   const RunOptions& options);
+
+// The columns of the time_series and cracks tables, in order.
 const std::vector<std::string>& time_series_columns();
+const std::vector<std::string>& crack_columns();
 
 std::string format_summary(const RunSummary& summary);
+// Peak strengths of a confinement series and their Mohr-Coulomb fit.
+std::string format_series(const std::vector<RunSummary>& runs);
 
 }  // namespace fjdem

@@ -32,6 +32,11 @@ constexpr hsize_t kMaxChunkBytes = 0xFFFFFFFFull;
 const double kMissing = std::numeric_limits<double>::quiet_NaN();
 const std::int64_t kMissingStep = -1;
 
+// A SWMR reader retries a piece of metadata whose checksum fails, doubling a nanosecond sleep
+// each time; HDF5's default of 100 attempts would wait for ever on a file whose writer died
+// mid-write. 20 attempts wait a few milliseconds in all, plenty for a live writer.
+constexpr unsigned kSwmrReadAttempts = 20;
+
 const std::set<std::string> kReservedGroups = {"meta", "scene", "specimen", "frames"};
 
 // An HDF5 identifier that closes itself with the close function of its kind.
@@ -690,8 +695,10 @@ SpecimenData read_specimen(const std::string& path) {
   reader.file = Hid(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
   if (!reader.file.valid()) {
     const std::string first = hdf5_message();
-    reader.file =
-        Hid(H5Fopen(path.c_str(), H5F_ACC_RDONLY | H5F_ACC_SWMR_READ, H5P_DEFAULT), H5Fclose);
+    Hid access_list(H5Pcreate(H5P_FILE_ACCESS), H5Pclose);
+    H5Pset_metadata_read_attempts(access_list.get(), kSwmrReadAttempts);
+    reader.file = Hid(
+        H5Fopen(path.c_str(), H5F_ACC_RDONLY | H5F_ACC_SWMR_READ, access_list.get()), H5Fclose);
     if (!reader.file.valid()) {
       hdf5_message();
       throw reader.error("not a readable HDF5 file: " + first);

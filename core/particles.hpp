@@ -20,6 +20,9 @@ KOKKOS_INLINE_FUNCTION double particle_inertia(double mass, double radius) {
   return (Dim == 2 ? 0.5 : 0.4) * mass * radius * radius;
 }
 
+// Bits of Particles::fixed.
+constexpr int kFixVelocity = 1, kFixSpin = 2;
+
 template <int Dim>
 struct Particles {
   using Vectors = Kokkos::View<double* [Dim]>;
@@ -30,13 +33,14 @@ struct Particles {
   Vectors x, v, force;    // m, m/s, N
   Spins omega, moment;    // rad/s, N m
   Scalars radius, mass, inertia;  // m, kg, kg m^2
+  Kokkos::View<int*> fixed;       // kFixVelocity | kFixSpin: kept as prescribed, forces do not change them
 
   Particles() = default;
   explicit Particles(int n)
       : count(n),
         x("x", n), v("v", n), force("force", n),
         omega("omega", n), moment("moment", n),
-        radius("radius", n), mass("mass", n), inertia("inertia", n) {}
+        radius("radius", n), mass("mass", n), inertia("inertia", n), fixed("fixed", n) {}
 };
 
 // Fills mass and inertia from radius and density.

@@ -95,6 +95,19 @@ const Key kKeys[] = {
     {FJDEM_KEY(time.force_dt)},
     {FJDEM_KEY(time.gravity), any_number(), "m/s^2"},
 
+    {FJDEM_KEY(flat_joint.enabled)},
+    {FJDEM_KEY(flat_joint.elements), closed(1, 32)},
+    {FJDEM_KEY(flat_joint.rings), closed(1, 8)},
+    {FJDEM_KEY(flat_joint.sectors), closed(1, 32)},
+    {FJDEM_KEY(flat_joint.tensile_strength), at_least(0), "Pa"},
+    {FJDEM_KEY(flat_joint.cohesion), at_least(0), "Pa"},
+    {FJDEM_KEY(flat_joint.friction_angle), closed_open(0, 90), "degrees"},
+    {FJDEM_KEY(flat_joint.bonded_fraction), closed(0, 1)},
+    {FJDEM_KEY(flat_joint.gap), at_least(0), "m"},
+    {FJDEM_KEY(flat_joint.unbonded), {}, "", "gapped|slit"},
+    {FJDEM_KEY(flat_joint.installation_gap), open(0, 1)},
+    {FJDEM_KEY(flat_joint.twist)},
+
     {FJDEM_KEY(walls.platen_friction), at_least(0)},
     {FJDEM_KEY(walls.lateral_friction), at_least(0)},
 
@@ -453,6 +466,10 @@ struct Reader {
                     " m so that the specimen is at least 10 radii across",
                 smallest);
     }
+
+    if (scene.flat_joint.rings * scene.flat_joint.sectors > 32)
+      fail_pair(scene, "flat_joint.sectors", "rings x sectors must be at most 32 elements per joint",
+                "flat_joint.rings");
 
     if (scene.loading.mode == "triaxial" && !(scene.loading.confining_stress > 0))
       fail_pair(scene, "loading.confining_stress", "must be > 0 (Pa) for a triaxial test",

@@ -33,6 +33,21 @@ struct MaterialParams {
   double radius_multiplier = 0.5774;  // lambda: interface radius = lambda * min(Ra, Rb)
 };
 
+// Flat joints (spec: flat-joint.md), installed after packing when enabled.
+struct FlatJointParams {
+  bool enabled = false;
+  int elements = 8;               // 2D: elements along the segment
+  int rings = 2, sectors = 4;     // 3D: rings x sectors of the disk
+  double tensile_strength = 6e6;  // Pa, sigma_t
+  double cohesion = 12e6;         // Pa, c
+  double friction_angle = 20.0;   // degrees, phi_b
+  double bonded_fraction = 1.0;   // phi_B
+  double gap = 0.0;               // m, g0 of the elements of unbonded joints
+  std::string unbonded = "gapped";  // gapped | slit
+  double installation_gap = 0.8;  // gi, as a fraction of the smallest particle radius
+  bool twist = false;             // resist twist (3D)
+};
+
 struct DampingParams {
   double local = 0.7;    // Cundall local damping coefficient alpha
   double viscous = 0.0;  // critical damping ratio of contact dashpots
@@ -75,6 +90,7 @@ struct Scene {
   std::uint64_t seed = 1;
   SpecimenParams specimen;
   MaterialParams material;
+  FlatJointParams flat_joint;
   DampingParams damping;
   TimeParams time;
   WallParams walls;

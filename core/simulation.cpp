@@ -229,8 +229,8 @@ void Simulation<Dim>::evaluate_forces(double dt) {
   if (config_.flat_joints) {
     const auto lost = compute_contacts_with_joints(particles_, contacts_, joints_, cracks_, config_.joint_law,
                                                    config_.law, dt, step_ + (dt > 0.0 ? 1 : 0), time_ + dt);
-    energy_.slip_and_viscous += lost.slip;
-    energy_.bond_breakage += lost.breakage;
+    energy_.slip_and_viscous += lost.v[kSlipLoss];
+    energy_.bond_breakage += lost.v[kBreakageLoss];
   } else {
     energy_.slip_and_viscous += compute_linear_contacts(particles_, contacts_, config_.law, dt);
   }

@@ -158,6 +158,33 @@ void servo_walls(WallSet<Dim>& walls, const std::vector<WallLoad<Dim>>& loads, d
     servo_wall(walls.wall[w], loads[w], wall_area(walls, w, m), target_stress, gain, dt, max_speed);
 }
 
+template <int Dim>
+double particle_lateral_strain(const Particles<Dim>& p, const typename Particles<Dim>::Vectors& x_ref) {
+  constexpr int kLateral = Dim - 1;
+  using Sums = compat::SumArray<4 * kLateral>;  // per axis: sum x, sum u, sum x u, sum x x
+  auto x = p.x;
+  Sums sums;
+  Kokkos::parallel_reduce("particle_lateral_strain", p.count, KOKKOS_LAMBDA(int i, Sums& s) {
+    for (int k = 0; k < kLateral; ++k) {
+      const double x0 = x_ref(i, k), u = x(i, k) - x_ref(i, k);
+      s.v[4 * k] += x0;
+      s.v[4 * k + 1] += u;
+      s.v[4 * k + 2] += x0 * u;
+      s.v[4 * k + 3] += x0 * x0;
+    }
+  }, Kokkos::Sum<Sums>(sums));
+  const double n = p.count;
+  double strain = 0.0;
+  for (int k = 0; k < kLateral; ++k) {
+    const double* s = &sums.v[4 * k];
+    const double denominator = n * s[3] - s[0] * s[0];
+    strain -= denominator > 0 ? (n * s[2] - s[0] * s[1]) / denominator : 0.0;
+  }
+  return strain / kLateral;
+}
+
+template double particle_lateral_strain<2>(const Particles<2>&, const Particles<2>::Vectors&);
+template double particle_lateral_strain<3>(const Particles<3>&, const Particles<3>::Vectors&);
 template void servo_walls<2>(WallSet<2>&, const std::vector<WallLoad<2>>&, double, double, double, double, bool);
 template void servo_walls<3>(WallSet<3>&, const std::vector<WallLoad<3>>&, double, double, double, double, bool);
 template WallSet<2> container_walls<2>(const std::string&, double, double, double, double, double);

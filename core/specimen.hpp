@@ -37,6 +37,12 @@ template <int Dim>
 void servo_walls(WallSet<Dim>& walls, const std::vector<WallLoad<Dim>>& loads, double target_stress, double gain,
                  double dt, double max_speed, bool platens_too);
 
+// Lateral strain of the particle cloud since x_ref, compression positive: the least-squares
+// slope of the displacement u_k against x_k for each lateral axis k, averaged over them.
+// It needs no wall in contact, so it serves the unconfined test too.
+template <int Dim>
+double particle_lateral_strain(const Particles<Dim>& p, const typename Particles<Dim>::Vectors& x_ref);
+
 template <int Dim>
 Particles<Dim> particles_from_specimen(const SpecimenData& specimen, double density);
 

@@ -111,32 +111,10 @@ struct CrackBuffer {
         position("crack_position", cap), where("crack_where", cap), capacity(cap) {}
 };
 
-// Energy lost in one force evaluation.
-struct DissipationSums {
-  double slip = 0.0;      // friction and dashpots, J
-  double breakage = 0.0;  // elastic energy released by broken elements, J
-  KOKKOS_INLINE_FUNCTION DissipationSums& operator+=(const DissipationSums& o) {
-    slip += o.slip;
-    breakage += o.breakage;
-    return *this;
-  }
-  // Kokkos 3.x joins reductions through volatile references.
-  KOKKOS_INLINE_FUNCTION void operator+=(const volatile DissipationSums& o) volatile {
-    slip += o.slip;
-    breakage += o.breakage;
-  }
-};
-
-}  // namespace fjdem
-
-namespace Kokkos {
-template <>
-struct reduction_identity<fjdem::DissipationSums> {
-  KOKKOS_FORCEINLINE_FUNCTION static fjdem::DissipationSums sum() { return fjdem::DissipationSums(); }
-};
-}  // namespace Kokkos
-
-namespace fjdem {
+// Energy lost in one force evaluation: v[0] slip (friction and dashpots), v[1] elastic energy
+// released by broken elements, J.
+using DissipationSums = compat::SumArray<2>;
+constexpr int kSlipLoss = 0, kBreakageLoss = 1;
 
 // The joint frame: 2D t = z x n; 3D t1 advanced by the mean spin and re-orthogonalised to n.
 template <int Dim>
@@ -235,7 +213,7 @@ KOKKOS_INLINE_FUNCTION JointStep<Dim> flat_joint_step(const FlatJointLaw& law, c
       if (crack) {
         elem.state(e) = kUnbonded;
         const double after = 0.5 * fn * fn / (kn * area) + 0.5 * (fs[0] * fs[0] + fs[1] * fs[1]) / (ks * area);
-        out.lost.breakage += before - after;
+        out.lost.v[kBreakageLoss] += before - after;
         elem.on_crack(e, crack, g.point + re);
       }
     } else {
@@ -251,7 +229,7 @@ KOKKOS_INLINE_FUNCTION JointStep<Dim> flat_joint_step(const FlatJointLaw& law, c
       const double work_in = -0.5 * ((fs_start[0] + fs[0]) * step_local[0] + (fs_start[1] + fs[1]) * step_local[1]);
       const double stored_change = 0.5 * ((fs[0] * fs[0] + fs[1] * fs[1]) - (fs_start[0] * fs_start[0] + fs_start[1] * fs_start[1])) /
                                    (ks * area);
-      out.lost.slip += work_in - stored_change;
+      out.lost.v[kSlipLoss] += work_in - stored_change;
     }
     elem.normal(e) = fn;
     elem.shear(e, 0) = fs[0];
@@ -344,7 +322,7 @@ DissipationSums compute_contacts_with_joints(const Particles<Dim>& p, const Cont
       energy(c) = f.elastic_energy;
       touching(c) = f.touching ? 1 : 0;
       DissipationSums d;
-      d.slip = f.dissipated;
+      d.v[kSlipLoss] = f.dissipated;
       lost += d;
     }
     store<Dim>(force, c, f_b);

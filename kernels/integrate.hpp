@@ -44,16 +44,20 @@ template <int Dim>
 double half_kick(const Particles<Dim>& p, double dt, double alpha, bool drift) {
   auto x = p.x; auto v = p.v; auto omega = p.omega;
   auto force = p.force; auto moment = p.moment; auto mass = p.mass; auto inertia = p.inertia;
+  auto fixed = p.fixed;
   const double h = 0.5 * dt;
   double damping_work = 0.0;
   Kokkos::parallel_reduce("half_kick", p.count, KOKKOS_LAMBDA(int i, double& work) {
     for (int k = 0; k < Dim; ++k) {
-      const double fd = alpha > 0.0 ? local_damping(force(i, k), v(i, k), alpha) : 0.0;
-      const double v_old = v(i, k);
-      v(i, k) += h * (force(i, k) + fd) / mass(i);
-      work += fd * 0.5 * (v_old + v(i, k)) * h;
+      if (!(fixed(i) & kFixVelocity)) {
+        const double fd = alpha > 0.0 ? local_damping(force(i, k), v(i, k), alpha) : 0.0;
+        const double v_old = v(i, k);
+        v(i, k) += h * (force(i, k) + fd) / mass(i);
+        work += fd * 0.5 * (v_old + v(i, k)) * h;
+      }
       if (drift) x(i, k) += dt * v(i, k);
     }
+    if (fixed(i) & kFixSpin) return;
     for (int k = 0; k < kSpinDim<Dim>; ++k) {
       const double md = alpha > 0.0 ? local_damping(moment(i, k), omega(i, k), alpha) : 0.0;
       const double w_old = omega(i, k);

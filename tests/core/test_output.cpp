@@ -104,7 +104,12 @@ struct H5Reader {
   hid_t file = -1;
   explicit H5Reader(const std::string& path) {
     H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
-    file = H5Fopen(path.c_str(), H5F_ACC_RDONLY | H5F_ACC_SWMR_READ, H5P_DEFAULT);
+    // Few metadata read attempts: HDF5's default 100, with doubling sleeps, would hang for ever
+    // on a damaged file instead of failing the test.
+    hid_t access_list = H5Pcreate(H5P_FILE_ACCESS);
+    H5Pset_metadata_read_attempts(access_list, 20);
+    file = H5Fopen(path.c_str(), H5F_ACC_RDONLY | H5F_ACC_SWMR_READ, access_list);
+    H5Pclose(access_list);
     if (file < 0) file = H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
   }
   ~H5Reader() {

@@ -256,8 +256,12 @@ void progressive_bending_failure() {
   CHECK(first_offset == Approx(largest));
   // Keep bending: the failure spreads inwards.
   const size_t before = pair.elem.cracks.size();
-  for (int s = 0; s < 2000; ++s) pair.bend(1e-5, 1);
-  CHECK(pair.elem.cracks.size() > before);
+  for (int s = 0; s < 20000 && pair.elem.cracks.size() == before; ++s) pair.bend(1e-5, 1);
+  REQUIRE(pair.elem.cracks.size() > before);
+  // The next elements to break lie further in.
+  double a, off[2];
+  element_geometry<Dim>(pair.law, pair.elem.cracks[before].element, pair.rbar(), a, off);
+  CHECK(std::fabs(off[0]) < largest);
 }
 
 // A gapped (unbonded) joint carries nothing until its gap g0 closes, then kn A (d - g0).
