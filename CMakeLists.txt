@@ -10,6 +10,8 @@ endif()
 option(FJDEM_ENABLE_CUDA "Build the kernels for a CUDA-enabled Kokkos (set CMAKE_CXX_COMPILER to its nvcc_wrapper)" OFF)
 option(FJDEM_BUILD_TESTS "Build the Catch2 test suite" ON)
 option(FJDEM_BUILD_BENCH "Build the benchmark programs" ON)
+set(FJDEM_SERIAL_REFERENCE "" CACHE FILEPATH
+    "A Serial-backend fjdem; the tests then check that this build gives the same cracks")
 
 find_package(Kokkos REQUIRED)
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
@@ -47,6 +49,9 @@ if(FJDEM_BUILD_TESTS)
   target_link_libraries(fjdem_tests PRIVATE fjdem_core Catch2::Catch2)
   target_compile_definitions(fjdem_tests PRIVATE FJDEM_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}"
                                                  FJDEM_BINARY="$<TARGET_FILE:fjdem>")
+  if(FJDEM_SERIAL_REFERENCE)
+    target_compile_definitions(fjdem_tests PRIVATE FJDEM_SERIAL_REFERENCE="${FJDEM_SERIAL_REFERENCE}")
+  endif()
   add_dependencies(fjdem_tests fjdem)
   catch_discover_tests(fjdem_tests)
 endif()

@@ -1,6 +1,7 @@
-// Throughput of the unbonded engine: particle-steps per second for dense 2D and 3D packs of
-// 1e4 and 1e5 particles, on whatever backend Kokkos was built with. Prints a table and writes
-// a JSON copy (default bench_throughput.json; --json FILE).
+// Throughput: particle-steps per second for dense 2D and 3D packs of 1e4 and 1e5 particles,
+// unbonded (linear contacts) and bonded (flat joints, 8 elements, also joint-element-steps per
+// second), on whatever backend Kokkos was built with. Prints a table and writes a JSON copy
+// (default bench_throughput.json; --json FILE).
 //   fjdem_bench_throughput [--json FILE] [--steps N] [--sizes N1,N2,...]
 #include <Kokkos_Core.hpp>
 #include <chrono>
@@ -18,16 +19,18 @@ namespace {
 
 struct Result {
   int dimension;
+  bool bonded;
   int particles;
   long steps;
   double seconds;
   double contacts_per_particle;
+  long joint_elements;
 };
 
 // A simple-cubic lattice of touching particles with 2% radius spread and random velocities:
 // every particle has 2 x Dim touching neighbours.
 template <int Dim>
-Result measure(int target, long steps) {
+Result measure(int target, long steps, bool bonded) {
   const int side = static_cast<int>(std::ceil(std::pow(target, 1.0 / Dim)));
   int n = 1;
   for (int k = 0; k < Dim; ++k) n *= side;
@@ -54,15 +57,23 @@ Result measure(int target, long steps) {
   const double size = spacing * (side - 1) + 2 * r;
   fjdem::SimulationConfig config;
   config.local_damping = 0.7;
+  config.flat_joints = bonded;
+  config.range = bonded ? 0.1 * r : 0.0;
   fjdem::Simulation<Dim> sim(p, fjdem::container_walls<Dim>(Dim == 2 ? "rectangle" : "prism", size, size, size, 0.3, 0.3),
                              config);
+  long joint_elements = 0;
+  if (bonded) {
+    fjdem::JointInstallation how;
+    how.installation_gap = 0.1 * r;
+    joint_elements = static_cast<long>(sim.install_flat_joints(how).joints) * config.joint_law.element_count(Dim);
+  }
   sim.run(20);  // warm-up: first allocations and list build
   fjdem::compat::fence("bench warm-up");
   const auto start = std::chrono::steady_clock::now();
   sim.run(steps);
   fjdem::compat::fence("bench");
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  return {Dim, n, steps, seconds, sim.coordination()};
+  return {Dim, bonded, n, steps, seconds, sim.coordination(), joint_elements};
 }
 
 }  // namespace
@@ -85,21 +96,28 @@ int main(int argc, char** argv) {
   const std::string backend = Kokkos::DefaultExecutionSpace::name();
   const int threads = Kokkos::DefaultExecutionSpace().concurrency();
   std::vector<Result> results;
-  for (int size : sizes) {
-    results.push_back(measure<2>(size, steps));
-    results.push_back(measure<3>(size, steps));
-  }
-  std::printf("backend %s, %d thread(s), unbonded linear contacts, %ld steps each\n", backend.c_str(), threads, steps);
-  std::printf("%4s %9s %9s %10s %16s\n", "dim", "particles", "coord", "seconds", "particle-steps/s");
+  for (bool bonded : {false, true})
+    for (int size : sizes) {
+      results.push_back(measure<2>(size, steps, bonded));
+      results.push_back(measure<3>(size, steps, bonded));
+    }
+  std::printf("backend %s, %d thread(s), %ld steps each\n", backend.c_str(), threads, steps);
+  std::printf("%4s %8s %9s %7s %9s %16s %20s\n", "dim", "contacts", "particles", "coord", "seconds", "particle-steps/s",
+              "joint-element-steps/s");
   FILE* json = std::fopen(json_path.c_str(), "w");
   if (json) std::fprintf(json, "{\"backend\": \"%s\", \"threads\": %d, \"results\": [", backend.c_str(), threads);
   for (size_t k = 0; k < results.size(); ++k) {
     const auto& r = results[k];
     const double rate = r.particles * static_cast<double>(r.steps) / r.seconds;
-    std::printf("%4d %9d %9.2f %10.3f %16.4g\n", r.dimension, r.particles, r.contacts_per_particle, r.seconds, rate);
+    const double element_rate = r.joint_elements * static_cast<double>(r.steps) / r.seconds;
+    std::printf("%4d %8s %9d %7.2f %9.3f %16.4g %20.4g\n", r.dimension, r.bonded ? "bonded" : "linear", r.particles,
+                r.contacts_per_particle, r.seconds, rate, element_rate);
     if (json)
-      std::fprintf(json, "%s\n  {\"dimension\": %d, \"particles\": %d, \"steps\": %ld, \"seconds\": %.6f, "
-                   "\"particle_steps_per_second\": %.6g}", k ? "," : "", r.dimension, r.particles, r.steps, r.seconds, rate);
+      std::fprintf(json,
+                   "%s\n  {\"dimension\": %d, \"bonded\": %s, \"particles\": %d, \"steps\": %ld, \"seconds\": %.6f, "
+                   "\"particle_steps_per_second\": %.6g, \"joint_element_steps_per_second\": %.6g}",
+                   k ? "," : "", r.dimension, r.bonded ? "true" : "false", r.particles, r.steps, r.seconds, rate,
+                   element_rate);
   }
   if (json) {
     std::fprintf(json, "\n]}\n");

@@ -66,6 +66,7 @@ SimulationConfig loading_config(const Scene& scene, double smallest_radius) {
     law.sectors = fj.sectors;
     law.twist = fj.twist;
     config.range = fj.installation_gap * smallest_radius;  // joints act up to the installation gap
+    law.separation_gap = config.range;
   }
   return config;
 }

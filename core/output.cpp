@@ -17,7 +17,8 @@
 namespace fjdem {
 namespace {
 
-// Rows per chunk of a table column: 8 KiB chunks, a few hundred flushes' worth of rows.
+// Rows per chunk of a table column: 8 KiB chunks, and few enough of them that the chunk index
+// stays small for long runs.
 constexpr hsize_t kRowsPerChunk = 1024;
 // Entries per chunk of /frames/step and /frames/time.
 constexpr hsize_t kFramesPerChunk = 64;

@@ -33,6 +33,7 @@ struct FlatJointLaw {
   int elements = 8;                  // 2D: N
   int rings = 2, sectors = 4;        // 3D: Nr x Nalpha
   bool twist = false;                // resist twist (3D), else PFC's bend-only kinematics
+  double separation_gap = 0.0;       // m: a fully broken joint is deleted once the surfaces are this far apart
   int element_count(int dimension) const { return dimension == 2 ? elements : rings * sectors; }
 };
 
@@ -144,7 +145,7 @@ struct JointStep {
   double elastic_energy = 0.0;
   DissipationSums lost;
   bool touching = false;
-  bool separated = false;  // every element unbonded and open, and the surfaces apart
+  bool separated = false;  // every element unbonded, and open or the surfaces apart (deletion)
 };
 
 // Advances one flat joint by one step. Element arrays are accessed through `elem`, which offers
@@ -171,7 +172,7 @@ KOKKOS_INLINE_FUNCTION JointStep<Dim> flat_joint_step(const FlatJointLaw& law, c
   }
 
   Spin<Dim> element_moment = Spin<Dim>::zero();  // sum of re x f_e, on b
-  bool all_open = true;
+  bool all_open = true, all_unbonded = true;
   const int count = law.element_count(Dim);
   for (int e = 0; e < count; ++e) {
     double area, off[2];
@@ -241,10 +242,13 @@ KOKKOS_INLINE_FUNCTION JointStep<Dim> flat_joint_step(const FlatJointLaw& law, c
     out.elastic_energy += 0.5 * fn * fn / (kn * area) + 0.5 * (fs[0] * fs[0] + fs[1] * fs[1]) / (ks * area);
     if (elem.state(e) == kBonded || fn < 0.0) out.touching = true;
     if (elem.state(e) == kBonded || gap <= 0.0) all_open = false;
+    if (elem.state(e) == kBonded) all_unbonded = false;
   }
   out.moment_on_b = cross(g.point - xb, out.force_on_b) + element_moment;
   out.moment_on_a = cross(g.point - xa, -out.force_on_b) - element_moment;
-  out.separated = all_open && g.gap > 0.0;
+  // Element gaps follow the relative rotation, so a broken joint whose particles rolled on each
+  // other can keep a "closed" element while the surfaces are far apart: the physical gap decides.
+  out.separated = all_unbonded && g.gap > 0.0 && (all_open || g.gap > law.separation_gap);
   return out;
 }
 

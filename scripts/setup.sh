@@ -76,9 +76,10 @@ build_kokkos() {  # name, extra cmake args...
   touch "$prefix/.complete"
 }
 
-build_fjdem() {  # build dir, Kokkos prefix
-  cmake -S "$repo" -B "$1" -DCMAKE_BUILD_TYPE="$build_type" -DKokkos_ROOT="$2" >/dev/null
-  cmake --build "$1" -j "$jobs"
+build_fjdem() {  # build dir, Kokkos prefix, extra cmake args...
+  local dir=$1 prefix=$2; shift 2
+  cmake -S "$repo" -B "$dir" -DCMAKE_BUILD_TYPE="$build_type" -DKokkos_ROOT="$prefix" "$@" >/dev/null
+  cmake --build "$dir" -j "$jobs"
 }
 
 if [ -n "${Kokkos_ROOT:-}" ]; then
@@ -87,5 +88,5 @@ else
   build_kokkos serial
   build_kokkos openmp -DKokkos_ENABLE_OPENMP=ON
   build_fjdem "$repo/build/serial" "$cache/kokkos-serial"
-  build_fjdem "$repo/build/openmp" "$cache/kokkos-openmp"
+  build_fjdem "$repo/build/openmp" "$cache/kokkos-openmp" -DFJDEM_SERIAL_REFERENCE="$repo/build/serial/fjdem"
 fi

@@ -10,26 +10,15 @@
 #include <sstream>
 #include <string>
 
+#include "tests/support.hpp"
+
 namespace fs = std::filesystem;
 
 namespace {
 
-struct Result {
-  int code;
-  std::string out;
-};
+using Result = fjdem::testing::CommandResult;
 
-Result run(const std::string& args) {
-  static int counter = 0;
-  const fs::path log = fs::temp_directory_path() / ("fjdem_cli_" + std::to_string(getpid()) + "_" + std::to_string(counter++) + ".log");
-  const std::string cmd = std::string(FJDEM_BINARY) + " " + args + " > " + log.string() + " 2>&1";
-  const int status = std::system(cmd.c_str());
-  std::ifstream in(log);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  fs::remove(log);
-  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, ss.str()};
-}
+Result run(const std::string& args) { return fjdem::testing::run_command(std::string(FJDEM_BINARY) + " " + args); }
 
 fs::path write_scene(const std::string& name, const std::string& text) {
   const fs::path dir = fs::temp_directory_path() / ("fjdem_cli_" + std::to_string(getpid()));
@@ -50,12 +39,12 @@ int lines(const std::string& s) {
 TEST_CASE("fjdem --version and --help answer and exit 0", "[cli]") {
   const auto v = run("--version");
   CHECK(v.code == 0);
-  CHECK(v.out.find("fjdem") != std::string::npos);
+  CHECK(v.output.find("fjdem") != std::string::npos);
   const auto h = run("--help");
   CHECK(h.code == 0);
-  CHECK(h.out.find("run") != std::string::npos);
-  CHECK(h.out.find("pack") != std::string::npos);
-  CHECK(h.out.find("check") != std::string::npos);
+  CHECK(h.output.find("run") != std::string::npos);
+  CHECK(h.output.find("pack") != std::string::npos);
+  CHECK(h.output.find("check") != std::string::npos);
 }
 
 TEST_CASE("a bad scene value gets a one-line error naming key, line and value, exit 2, no output file", "[cli]") {
@@ -64,10 +53,10 @@ TEST_CASE("a bad scene value gets a one-line error naming key, line and value, e
   const auto scene = write_scene("bad.toml", "dimension = 2\n[material]\ndensity = -5.0\n");
   const auto r = run("run " + scene.string() + " --output " + out.string());
   CHECK(r.code == 2);
-  CHECK(lines(r.out) == 1);
-  CHECK(r.out.find("material.density") != std::string::npos);
-  CHECK(r.out.find(":3:") != std::string::npos);
-  CHECK(r.out.find("-5") != std::string::npos);
+  CHECK(lines(r.output) == 1);
+  CHECK(r.output.find("material.density") != std::string::npos);
+  CHECK(r.output.find(":3:") != std::string::npos);
+  CHECK(r.output.find("-5") != std::string::npos);
   CHECK_FALSE(fs::exists(out));
 }
 
@@ -75,15 +64,15 @@ TEST_CASE("unknown keys, bad --set values and missing files exit 2 with the offe
   const auto scene = write_scene("typo.toml", "[specimen]\nwidht = 0.05\n");
   auto r = run("check " + scene.string());
   CHECK(r.code == 2);
-  CHECK(r.out.find("specimen.widht") != std::string::npos);
+  CHECK(r.output.find("specimen.widht") != std::string::npos);
   const auto good = write_scene("good.toml", "dimension = 2\n");
   r = run("check " + good.string() + " --set loading.mode=sideways");
   CHECK(r.code == 2);
-  CHECK(r.out.find("loading.mode") != std::string::npos);
-  CHECK(r.out.find("sideways") != std::string::npos);
+  CHECK(r.output.find("loading.mode") != std::string::npos);
+  CHECK(r.output.find("sideways") != std::string::npos);
   r = run("check /nonexistent/scene.toml");
   CHECK(r.code == 2);
-  CHECK(r.out.find("/nonexistent/scene.toml") != std::string::npos);
+  CHECK(r.output.find("/nonexistent/scene.toml") != std::string::npos);
   r = run("frobnicate");
   CHECK(r.code == 2);
 }
@@ -95,8 +84,8 @@ TEST_CASE("a fixed time step above the critical one is refused unless forced", "
   const fs::path out = fs::temp_directory_path() / ("fjdem_cli_dt_" + std::to_string(getpid()) + ".h5");
   auto r = run("run " + scene.string() + " --quiet --output " + out.string());
   CHECK(r.code == 2);
-  CHECK(r.out.find("time.dt") != std::string::npos);
-  CHECK(r.out.find("critical") != std::string::npos);
+  CHECK(r.output.find("time.dt") != std::string::npos);
+  CHECK(r.output.find("critical") != std::string::npos);
   fs::remove(out);
 }
 
@@ -107,7 +96,7 @@ TEST_CASE("fjdem pack writes a specimen that a run reloads with specimen.load_fr
   const fs::path packed = fs::temp_directory_path() / ("fjdem_cli_pack_" + std::to_string(getpid()) + ".h5");
   auto r = run("pack " + scene.string() + " --quiet --output " + packed.string());
   REQUIRE(r.code == 0);
-  CHECK(r.out.find("porosity") != std::string::npos);
+  CHECK(r.output.find("porosity") != std::string::npos);
   const fs::path second = fs::temp_directory_path() / ("fjdem_cli_reload_" + std::to_string(getpid()) + ".h5");
   r = run("run " + scene.string() + " --quiet --set specimen.load_from='\"" + packed.string() + "\"' --output " +
           second.string());

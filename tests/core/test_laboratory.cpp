@@ -1,6 +1,5 @@
 // End-to-end laboratory runs on small unbonded specimens.
 #include <catch2/catch.hpp>
-#include <hdf5.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -11,27 +10,13 @@
 #include <vector>
 
 #include "core/laboratory.hpp"
+#include "tests/support.hpp"
 
 using namespace fjdem;
+using fjdem::testing::read_column;
 namespace fs = std::filesystem;
 
 namespace {
-
-std::vector<double> read_column(const std::string& path, const std::string& name) {
-  const hid_t file = H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
-  REQUIRE(file >= 0);
-  const hid_t set = H5Dopen2(file, ("/time_series/" + name).c_str(), H5P_DEFAULT);
-  REQUIRE(set >= 0);
-  const hid_t space = H5Dget_space(set);
-  hsize_t n = 0;
-  H5Sget_simple_extent_dims(space, &n, nullptr);
-  std::vector<double> values(n);
-  if (n > 0) H5Dread(set, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, values.data());
-  H5Sclose(space);
-  H5Dclose(set);
-  H5Fclose(file);
-  return values;
-}
 
 Scene small_triaxial(int dimension) {
   Scene s;
@@ -66,9 +51,9 @@ void triaxial_holds_confinement() {
   options.quiet = true;
   const RunSummary summary = run_scene(scene, options);
   REQUIRE(summary.final_axial_strain >= scene.loading.max_axial_strain);
-  const auto strain = read_column(scene.output.file, "axial_strain");
-  const auto lateral = read_column(scene.output.file, "lateral_stress");
-  const auto deviator = read_column(scene.output.file, "deviator_stress");
+  const auto strain = read_column(scene.output.file, "/time_series/axial_strain");
+  const auto lateral = read_column(scene.output.file, "/time_series/lateral_stress");
+  const auto deviator = read_column(scene.output.file, "/time_series/deviator_stress");
   REQUIRE(strain.size() > 20);
   // The loading stage: rows after the axial strain starts growing.
   double lateral_sum = 0;

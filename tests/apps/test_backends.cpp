@@ -1,0 +1,38 @@
+// Serial and OpenMP run the same bonded specimen to failure and must give the same cracks.
+// Built only into a multi-threaded build that is told where a Serial-backend fjdem lives
+// (FJDEM_SERIAL_REFERENCE, set by scripts/setup.sh).
+#include <catch2/catch.hpp>
+
+#include <string>
+#include <vector>
+
+#include "tests/support.hpp"
+
+#ifdef FJDEM_SERIAL_REFERENCE
+
+using fjdem::testing::read_column;
+using fjdem::testing::run_command;
+
+TEST_CASE("Serial and OpenMP give the same crack sequence on a small bonded specimen", "[backends][flat-joint]") {
+  const std::string scene = std::string(FJDEM_SOURCE_DIR) + "/scenes/tests/small_bonded_2d.toml";
+  const auto serial_out = fjdem::testing::scratch("serial.h5").string();
+  const auto threaded_out = fjdem::testing::scratch("threaded.h5").string();
+  REQUIRE(run_command(std::string(FJDEM_SERIAL_REFERENCE) + " run " + scene + " --quiet -o " + serial_out).code == 0);
+  REQUIRE(run_command(std::string(FJDEM_BINARY) + " run " + scene + " --quiet -o " + threaded_out).code == 0);
+
+  const auto steps_a = read_column(serial_out, "/cracks/step"), steps_b = read_column(threaded_out, "/cracks/step");
+  REQUIRE(steps_a.size() > 100);  // the specimen failed
+  REQUIRE(steps_a.size() == steps_b.size());
+  // Forces are summed in a fixed order on every backend and wall forces in fixed blocks, so the
+  // trajectories are the same to the bit; within a step, cracks are sorted by particle pair and
+  // element (the only freedom is the order of atomic slots in the crack buffer).
+  for (const char* column : {"step", "type", "first", "second", "element", "x", "y"}) {
+    INFO("column " << column);
+    CHECK(read_column(serial_out, std::string("/cracks/") + column) ==
+          read_column(threaded_out, std::string("/cracks/") + column));
+  }
+  CHECK(read_column(serial_out, "/time_series/deviator_stress") ==
+        read_column(threaded_out, "/time_series/deviator_stress"));
+}
+
+#endif
