@@ -212,8 +212,11 @@ void Simulation<Dim>::check_bounds() const {
   for (int k = 0; k < Dim; ++k) checked |= config_.bounds_hi[k] > config_.bounds_lo[k];
   if (!checked) return;
   auto x = particles_.x;
-  const auto lo = config_.bounds_lo;
-  const auto hi = config_.bounds_hi;
+  Vec<Dim> lo, hi;  // plain vectors in the kernel (no std::array on a device)
+  for (int k = 0; k < Dim; ++k) {
+    lo[k] = config_.bounds_lo[k];
+    hi[k] = config_.bounds_hi[k];
+  }
   int escaped = 0;
   Kokkos::parallel_reduce("escaped", particles_.count, KOKKOS_LAMBDA(int i, int& count) {
     for (int k = 0; k < Dim; ++k)
@@ -269,7 +272,8 @@ void Simulation<Dim>::step() {
   for (int k = 0; k < Dim; ++k) gravity_on |= config_.gravity[k] != 0.0;
   if (gravity_on) {
     auto v = particles_.v; auto mass = particles_.mass;
-    const auto g = config_.gravity;
+    Vec<Dim> g;
+    for (int k = 0; k < Dim; ++k) g[k] = config_.gravity[k];
     double power = 0.0;
     Kokkos::parallel_reduce("gravity_power", particles_.count, KOKKOS_LAMBDA(int i, double& s) {
       for (int k = 0; k < Dim; ++k) s += mass(i) * g[k] * v(i, k);

@@ -33,7 +33,7 @@ struct FlatJointLaw {
   int elements = 8;                  // 2D: N
   int rings = 2, sectors = 4;        // 3D: Nr x Nalpha
   bool twist = false;                // resist twist (3D), else PFC's bend-only kinematics
-  double separation_gap = 0.0;       // m: a fully broken joint is deleted once the surfaces are this far apart
+  double separation_gap = 0.0;       // m: a joint whose surfaces are further apart is torn off and deleted (0: never)
   int element_count(int dimension) const { return dimension == 2 ? elements : rings * sectors; }
 };
 
@@ -158,6 +158,22 @@ KOKKOS_INLINE_FUNCTION JointStep<Dim> flat_joint_step(const FlatJointLaw& law, c
   JointStep<Dim> out;
   const Vec<Dim>& n = g.normal;
   const double rbar = law.radius_multiplier * compat::min(ra, rb);
+  const int count = law.element_count(Dim);
+  if (law.separation_gap > 0.0 && g.gap > law.separation_gap) {
+    // The surfaces are further apart than any joint was installed: no interface is left. Element
+    // gaps follow the relative rotation, so after large rolling a bonded element can still read
+    // "closed"; it is torn off here, in tension.
+    for (int e = 0; e < count; ++e) {
+      if (elem.state(e) == kBonded) {
+        elem.state(e) = kUnbonded;
+        elem.on_crack(e, kTensionCrack, g.point);
+      }
+      elem.normal(e) = 0.0;
+      for (int k = 0; k < Dim - 1; ++k) elem.shear(e, k) = 0.0;
+    }
+    out.separated = true;
+    return out;
+  }
   const double kn = law.modulus / (ra + rb);  // per unit area (spec: flat-joint.md, Stiffness)
   const double ks = kn / law.stiffness_ratio;
   const Spin<Dim> dtheta = dt * (wb - wa);
@@ -173,7 +189,6 @@ KOKKOS_INLINE_FUNCTION JointStep<Dim> flat_joint_step(const FlatJointLaw& law, c
 
   Spin<Dim> element_moment = Spin<Dim>::zero();  // sum of re x f_e, on b
   bool all_open = true, all_unbonded = true;
-  const int count = law.element_count(Dim);
   for (int e = 0; e < count; ++e) {
     double area, off[2];
     element_geometry<Dim>(law, e, rbar, area, off);
@@ -246,9 +261,7 @@ KOKKOS_INLINE_FUNCTION JointStep<Dim> flat_joint_step(const FlatJointLaw& law, c
   }
   out.moment_on_b = cross(g.point - xb, out.force_on_b) + element_moment;
   out.moment_on_a = cross(g.point - xa, -out.force_on_b) - element_moment;
-  // Element gaps follow the relative rotation, so a broken joint whose particles rolled on each
-  // other can keep a "closed" element while the surfaces are far apart: the physical gap decides.
-  out.separated = all_unbonded && g.gap > 0.0 && (all_open || g.gap > law.separation_gap);
+  out.separated = all_unbonded && g.gap > 0.0 && all_open;
   return out;
 }
 
