@@ -2,6 +2,7 @@
 #include <CLI/CLI.hpp>
 #include <Kokkos_Core.hpp>
 #include <cstdio>
+#include <cstdlib>
 #include <iostream>
 #include <sstream>
 
@@ -61,6 +62,9 @@ int main(int argc, char** argv) {
       print_check(scene);
       return 0;
     }
+    // Thread binding the OpenMP runtime asks for; a user's own setting wins.
+    setenv("OMP_PROC_BIND", "spread", 0);
+    setenv("OMP_PLACES", "threads", 0);
     Kokkos::ScopeGuard kokkos(argc, argv);
     fjdem::RunOptions options;
     options.output = output;

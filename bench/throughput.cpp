@@ -7,6 +7,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <random>
 #include <sstream>
 #include <string>
@@ -79,6 +80,9 @@ Result measure(int target, long steps, bool bonded) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  // Thread binding the OpenMP runtime asks for; a user's own setting wins.
+  setenv("OMP_PROC_BIND", "spread", 0);
+  setenv("OMP_PLACES", "threads", 0);
   Kokkos::ScopeGuard kokkos(argc, argv);
   std::string json_path = "bench_throughput.json";
   long steps = 200;

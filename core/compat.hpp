@@ -1,5 +1,7 @@
 // The only place where fjdem looks at the Kokkos version. Kokkos 3.4 (Debian 12) and 4.x differ
-// in where math functions live, in min/max/abs, in fence labels and in reductions.
+// in where math functions live, in min/max/abs, in fence labels and in reductions (volatile
+// joins). Kernels count with Kokkos::atomic_fetch_add, which both have (atomic_increment is
+// deprecated in 4.5, atomic_inc missing in 3.4).
 #pragma once
 #include <Kokkos_Core.hpp>
 

@@ -155,8 +155,8 @@ SpecimenData pack_specimen(const Scene& scene, Progress& progress) {
     auto first = contacts.first; auto second = contacts.second; auto touching = contacts.touching;
     Kokkos::parallel_for("degree", contacts.count, KOKKOS_LAMBDA(int c) {
       if (!touching(c)) return;
-      Kokkos::atomic_increment(&degree(first(c)));
-      Kokkos::atomic_increment(&degree(second(c)));
+      Kokkos::atomic_fetch_add(&degree(first(c)), 1);
+      Kokkos::atomic_fetch_add(&degree(second(c)), 1);
     });
     auto host_degree = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), degree);
     SpecimenData kept = packed;

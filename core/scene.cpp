@@ -87,14 +87,6 @@ const Key kKeys[] = {
     {FJDEM_KEY(material.friction), at_least(0)},
     {FJDEM_KEY(material.radius_multiplier), open_closed(0, 1)},
 
-    {FJDEM_KEY(damping.local), closed_open(0, 1)},
-    {FJDEM_KEY(damping.viscous), closed(0, 1)},
-
-    {FJDEM_KEY(time.safety), open_closed(0, 1)},
-    {FJDEM_KEY(time.dt), at_least(0), "s"},
-    {FJDEM_KEY(time.force_dt)},
-    {FJDEM_KEY(time.gravity), any_number(), "m/s^2"},
-
     {FJDEM_KEY(flat_joint.enabled)},
     {FJDEM_KEY(flat_joint.elements), closed(1, 32)},
     {FJDEM_KEY(flat_joint.rings), closed(1, 8)},
@@ -107,6 +99,14 @@ const Key kKeys[] = {
     {FJDEM_KEY(flat_joint.unbonded), {}, "", "gapped|slit"},
     {FJDEM_KEY(flat_joint.installation_gap), open(0, 1)},
     {FJDEM_KEY(flat_joint.twist)},
+
+    {FJDEM_KEY(damping.local), closed_open(0, 1)},
+    {FJDEM_KEY(damping.viscous), closed(0, 1)},
+
+    {FJDEM_KEY(time.safety), open_closed(0, 1)},
+    {FJDEM_KEY(time.dt), at_least(0), "s"},
+    {FJDEM_KEY(time.force_dt)},
+    {FJDEM_KEY(time.gravity), any_number(), "m/s^2"},
 
     {FJDEM_KEY(walls.platen_friction), at_least(0)},
     {FJDEM_KEY(walls.lateral_friction), at_least(0)},

@@ -173,7 +173,7 @@ class NeighborSearch {
       if constexpr (Dim == 3) c = detail::cell_coordinate<Dim>(x(i, 2), lo2, cell_size, c2);
       const int cell = a + c0 * (b + c1 * c);
       cell_of(i) = cell;
-      Kokkos::atomic_increment(&cell_count(cell));
+      Kokkos::atomic_fetch_add(&cell_count(cell), 1);
     });
     detail::exclusive_scan(cell_count, cell_start);
     Kokkos::View<int*> cell_particles("cell_particles", n);
@@ -251,8 +251,8 @@ class NeighborSearch {
     const int pairs = contacts.count;
     Kokkos::View<int*> degree("degree", n);
     Kokkos::parallel_for("degree", pairs, KOKKOS_LAMBDA(int c) {
-      Kokkos::atomic_increment(&degree(first(c)));
-      Kokkos::atomic_increment(&degree(second(c)));
+      Kokkos::atomic_fetch_add(&degree(first(c)), 1);
+      Kokkos::atomic_fetch_add(&degree(second(c)), 1);
     });
     Kokkos::View<int*> start("particle_start", n + 1);
     detail::exclusive_scan(degree, start);

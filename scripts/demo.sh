@@ -6,4 +6,4 @@ bash "$repo/scripts/setup.sh"
 export OMP_NUM_THREADS=${OMP_NUM_THREADS:-$(nproc)} OMP_PROC_BIND=spread OMP_PLACES=threads
 fjdem=$repo/build/openmp/fjdem
 [ -x "$fjdem" ] || fjdem=$repo/build/custom/fjdem
-"$fjdem" run "$repo/scenes/default.toml" --output "${FJDEM_OUTPUT:-$repo/build/default.h5}" "$@"
+"$fjdem" run "$repo/scenes/ucs_2d_redbed.toml" --output "${FJDEM_OUTPUT:-$repo/build/default.h5}" "$@"

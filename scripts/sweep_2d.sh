@@ -12,7 +12,7 @@ export OMP_NUM_THREADS=${OMP_NUM_THREADS:-2} OMP_PROC_BIND=spread OMP_PLACES=thr
 scene=$repo/scenes/ucs_2d_redbed.toml
 specimen=$out/specimen.h5
 [ -f "$specimen" ] || "$fjdem" pack "$scene" --quiet --output "$specimen" >/dev/null
-pairs=${1:-"1.0e9:0.5 2.5e9:0.5 2.5e9:0.7 2.5e9:0.85 2.5e9:0.95"}
+pairs=${1:-"1.0e9:0.5 2.5e9:0.5 2.5e9:0.7 2.5e9:0.85 2.5e9:0.95 1.6e9:0.92"}
 printf "%8s %6s %10s %9s %9s %9s %7s %8s %8s\n" "E*" "phiB" "g0" "peak" "E" "E0" "E/E0" "tension" "shear"
 for pair in $pairs; do
   modulus=${pair%%:*}; bonded=${pair##*:}

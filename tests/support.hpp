@@ -4,6 +4,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <array>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -12,7 +13,33 @@
 #include <string>
 #include <vector>
 
+#include "core/particles.hpp"
+
 namespace fjdem::testing {
+
+// Particles of one radius and density 2500 kg/m^3 at the given centres and velocities (only the
+// first Dim components of each are used).
+template <int Dim>
+Particles<Dim> make_particles(const std::vector<std::array<double, 3>>& x, const std::vector<std::array<double, 3>>& v,
+                              double radius) {
+  const int n = static_cast<int>(x.size());
+  Particles<Dim> p(n);
+  auto hx = Kokkos::create_mirror_view(p.x);
+  auto hv = Kokkos::create_mirror_view(p.v);
+  auto hr = Kokkos::create_mirror_view(p.radius);
+  for (int i = 0; i < n; ++i) {
+    for (int k = 0; k < Dim; ++k) {
+      hx(i, k) = x[i][k];
+      hv(i, k) = v[i][k];
+    }
+    hr(i) = radius;
+  }
+  Kokkos::deep_copy(p.x, hx);
+  Kokkos::deep_copy(p.v, hv);
+  Kokkos::deep_copy(p.radius, hr);
+  assign_mass(p, 2500.0);
+  return p;
+}
 
 // A 1D double dataset, e.g. "/time_series/axial_strain".
 inline std::vector<double> read_column(const std::string& path, const std::string& dataset) {

@@ -105,3 +105,15 @@ TEST_CASE("fjdem pack writes a specimen that a run reloads with specimen.load_fr
   fs::remove(packed);
   fs::remove(second);
 }
+
+TEST_CASE("every scene shipped in scenes/ is valid", "[cli][scenes]") {
+  int checked = 0;
+  for (const auto& entry : fs::recursive_directory_iterator(std::string(FJDEM_SOURCE_DIR) + "/scenes")) {
+    if (entry.path().extension() != ".toml") continue;
+    INFO(entry.path().string());
+    const auto r = run("check " + entry.path().string());
+    CHECK(r.code == 0);
+    ++checked;
+  }
+  CHECK(checked >= 6);
+}

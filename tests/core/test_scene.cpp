@@ -142,7 +142,7 @@ TEST_CASE("an unknown key is reported with its line and the keys allowed there",
 TEST_CASE("an unknown table is reported with its line and the tables allowed", "[scene]") {
   std::string message = error_of("seed = 3\n\n[specimens]\nwidth = 0.05\n");
   CHECK_THAT(message, Catch::StartsWith("scene.toml:3: [specimens]: unknown table"));
-  CHECK_THAT(message, Catch::Contains("[specimen], [material], [damping], [time], [walls], "
+  CHECK_THAT(message, Catch::Contains("[specimen], [material], [flat_joint], [damping], [time], [walls], "
                                       "[loading], [output]"));
   CHECK_THAT(error_of("specimen = 5\n"),
              Catch::Contains("scene.toml:1: specimen = 5: must be a table [specimen]"));
@@ -172,7 +172,7 @@ TEST_CASE("TOML syntax errors report the line", "[scene]") {
   CHECK_THAT(message, Catch::StartsWith("scene.toml:3: TOML syntax error: "));
 }
 
-TEST_CASE("--set overrides are applied and win over the file", "[scene]") {
+TEST_CASE("overrides given with --set are applied and win over the file", "[scene]") {
   const std::string text = "[loading]\nmode = \"triaxial\"\nconfining_stress = 1e6\n";
   Scene scene = parse_scene(text, "scene.toml",
                             {"loading.confining_stress=3e6", "dimension = 3",
@@ -257,7 +257,7 @@ mode = "uniaxial"
     INFO(key);
     CHECK(n == 1);
   }
-  CHECK(resolved.size() == 42);
+  CHECK(resolved.size() == 55);  // every key of scene.hpp
   for (const char* key : {"title", "dimension", "seed", "specimen.shape", "specimen.load_from",
                           "material.radius_multiplier", "damping.viscous", "time.gravity",
                           "walls.lateral_friction", "loading.quasi_static_limit",

@@ -3,28 +3,16 @@
 #include <cmath>
 
 #include "core/simulation.hpp"
+#include "tests/support.hpp"
 
 using namespace fjdem;
 
 namespace {
 
+// Two particles approaching along x at +-speed, their surfaces `gap` apart.
 template <int Dim>
 Particles<Dim> two_particles(double r, double gap, double speed) {
-  Particles<Dim> p(2);
-  auto x = Kokkos::create_mirror_view(p.x);
-  auto v = Kokkos::create_mirror_view(p.v);
-  auto radius = Kokkos::create_mirror_view(p.radius);
-  Kokkos::deep_copy(x, 0.0);
-  Kokkos::deep_copy(v, 0.0);
-  x(1, 0) = 2 * r + gap;
-  v(0, 0) = speed;
-  v(1, 0) = -speed;
-  radius(0) = radius(1) = r;
-  Kokkos::deep_copy(p.x, x);
-  Kokkos::deep_copy(p.v, v);
-  Kokkos::deep_copy(p.radius, radius);
-  assign_mass(p, 2500.0);
-  return p;
+  return testing::make_particles<Dim>({{0, 0, 0}, {2 * r + gap, 0, 0}}, {{speed, 0, 0}, {-speed, 0, 0}}, r);
 }
 
 template <int Dim>

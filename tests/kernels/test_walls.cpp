@@ -4,27 +4,18 @@
 
 #include "core/simulation.hpp"
 #include "core/specimen.hpp"
+#include "tests/support.hpp"
 
 using namespace fjdem;
 
 namespace {
 
+// One particle at `height` above the origin (last axis), moving along x at vx.
 template <int Dim>
 Particles<Dim> one_particle(double r, double height, double vx) {
-  Particles<Dim> p(1);
-  auto x = Kokkos::create_mirror_view(p.x);
-  auto v = Kokkos::create_mirror_view(p.v);
-  auto radius = Kokkos::create_mirror_view(p.radius);
-  Kokkos::deep_copy(x, 0.0);
-  Kokkos::deep_copy(v, 0.0);
-  x(0, Dim - 1) = height;
-  v(0, 0) = vx;
-  radius(0) = r;
-  Kokkos::deep_copy(p.x, x);
-  Kokkos::deep_copy(p.v, v);
-  Kokkos::deep_copy(p.radius, radius);
-  assign_mass(p, 2500.0);
-  return p;
+  std::array<double, 3> x{0, 0, 0};
+  x[Dim - 1] = height;
+  return testing::make_particles<Dim>({x}, {{vx, 0, 0}}, r);
 }
 
 template <int Dim>
