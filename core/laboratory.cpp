@@ -74,9 +74,10 @@ SimulationConfig loading_config(const Scene& scene, double smallest_radius) {
 template <int Dim>
 class LaboratoryTest {
  public:
-  LaboratoryTest(const Scene& scene, const SpecimenData& specimen, OutputFile& out, Progress& progress,
-                 RunSummary& summary)
-      : scene_(scene), out_(out), progress_(progress), summary_(summary),
+  // Builds the simulation (the time step is checked here) and installs the joints; nothing is
+  // written yet, so a refused scene leaves no output file.
+  LaboratoryTest(const Scene& scene, const SpecimenData& specimen, Progress& progress, RunSummary& summary)
+      : scene_(scene), progress_(progress), summary_(summary),
         particles_(particles_from_specimen<Dim>(specimen, scene.material.density)),
         sim_(particles_,
              container_walls<Dim>(scene.specimen.shape, specimen.width, specimen.depth, specimen.height,
@@ -97,7 +98,8 @@ class LaboratoryTest {
     }
   }
 
-  void run(bool loading) {
+  void run(bool loading, OutputFile& out) {
+    out_ = &out;
     write_frame();
     if (loading) {
       reference();
@@ -138,13 +140,13 @@ class LaboratoryTest {
       return std::vector<double>(h.data(), h.data() + h.size());
     };
     const auto& p = particles_;
-    out_.append_frame(sim_.step_count(), sim_.time(), {host(p.x), host(p.v), host(p.omega), host(p.radius), host(p.force)});
+    out_->append_frame(sim_.step_count(), sim_.time(), {host(p.x), host(p.v), host(p.omega), host(p.radius), host(p.force)});
   }
 
   void drain_cracks() {
     for (const Crack& c : sim_.drain_cracks()) {
       (c.type == kTensionCrack ? summary_.tension_cracks : summary_.shear_cracks)++;
-      out_.append_row("cracks", {static_cast<double>(c.step), c.time, static_cast<double>(c.type), c.position[0],
+      out_->append_row("cracks", {static_cast<double>(c.step), c.time, static_cast<double>(c.type), c.position[0],
                                  c.position[1], c.position[2], static_cast<double>(c.first),
                                  static_cast<double>(c.second), static_cast<double>(c.element)});
     }
@@ -160,14 +162,14 @@ class LaboratoryTest {
     volumetric_strain_ = axial_strain_ + (Dim - 1) * lateral_strain_;  // small strains
     if (scene_.flat_joint.enabled) summary_.bonds_intact = sim_.joint_counts().bonded_elements;
     const double work_scale = std::max({std::fabs(e.wall_work), e.stored(), 1e-300});
-    out_.append_row("time_series",
+    out_->append_row("time_series",
                     {static_cast<double>(sim_.step_count()), sim_.time(), axial_strain_, lateral_strain_,
                      volumetric_strain_, m.axial_stress, m.lateral_stress, m.axial_stress - m.lateral_stress,
                      static_cast<double>(summary_.bonds_intact), static_cast<double>(summary_.tension_cracks),
                      static_cast<double>(summary_.shear_cracks), e.kinetic, e.elastic, e.slip_and_viscous, e.damping,
                      e.bond_breakage, e.wall_work, e.error() / work_scale, sim_.unbalanced_force_ratio(),
                      sim_.coordination()});
-    if (++rows_ % 50 == 0) out_.flush();
+    if (++rows_ % 50 == 0) out_->flush();
     return m;
   }
 
@@ -244,7 +246,7 @@ class LaboratoryTest {
 
  private:
   const Scene& scene_;
-  OutputFile& out_;
+  OutputFile* out_ = nullptr;
   Progress& progress_;
   RunSummary& summary_;
   Particles<Dim> particles_;
@@ -275,6 +277,7 @@ RunSummary run_dimension(const Scene& scene, const RunOptions& options) {
   summary.mean_overlap_ratio = specimen.mean_overlap_ratio;
   summary.floaters_removed = specimen.floaters_removed;
 
+  LaboratoryTest<Dim> test(scene, specimen, progress, summary);
   OutputFile out(summary.output_file, scene, run_info());
   out.write_specimen(specimen);
   out.define_table("time_series", time_series_columns());
@@ -282,8 +285,7 @@ RunSummary run_dimension(const Scene& scene, const RunOptions& options) {
   out.define_frames(specimen.count(), {{"x", Dim}, {"v", Dim}, {"omega", kSpinDim<Dim>}, {"radius", 1}, {"force", Dim}});
   out.start();
 
-  LaboratoryTest<Dim> test(scene, specimen, out, progress, summary);
-  test.run(!options.pack_only && scene.loading.mode != "none");
+  test.run(!options.pack_only && scene.loading.mode != "none", out);
   out.close();
 
   const auto& sim = test.simulation();

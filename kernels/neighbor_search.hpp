@@ -158,7 +158,7 @@ class NeighborSearch {
     }
     if (total_cells > 64L * n + 1000000L)
       throw RuntimeError("particles spread over " + std::to_string(total_cells) +
-                         " search cells: some particle has escaped the specimen");
+                         " search cells: some particle has escaped the specimen and the run is unstable");
 
     // Bin particles into cells (counting sort).
     Kokkos::View<int*> cell_of("cell_of", n);

@@ -86,6 +86,13 @@ TEST_CASE("a fixed time step above the critical one is refused unless forced", "
   CHECK(r.code == 2);
   CHECK(r.output.find("time.dt") != std::string::npos);
   CHECK(r.output.find("critical") != std::string::npos);
+  CHECK_FALSE(fs::exists(out));
+
+  // Forced, the run starts and the instability is detected and reported, not run silently.
+  r = run("run " + scene.string() + " --quiet --output " + out.string() +
+          " --set time.force_dt=true --set loading.mode=uniaxial");
+  CHECK(r.code == 2);
+  CHECK(r.output.find("unstable") != std::string::npos);
   fs::remove(out);
 }
 
