@@ -185,7 +185,6 @@ std::vector<Crack> Simulation<Dim>::drain_cracks() {
     return std::tie(a.step, a.first, a.second, a.element) < std::tie(b.step, b.first, b.second, b.element);
   });
   Kokkos::deep_copy(cracks_.count, 0);
-  cracks_drained_ += count;
   return out;
 }
 
@@ -255,12 +254,6 @@ void Simulation<Dim>::evaluate_forces(double dt) {
     load.power = row[Col::kPower];
     energy_.slip_and_viscous += row[Col::kDissipated];
   }
-}
-
-template <int Dim>
-void Simulation<Dim>::refresh_forces() {
-  if (neighbors_.update_if_needed(particles_, contacts_)) after_rebuild();
-  evaluate_forces(0.0);
 }
 
 template <int Dim>

@@ -96,7 +96,6 @@ class Simulation {
   const ContactStore<Dim>& contacts() const { return contacts_; }
   const NeighborSearch<Dim>& neighbors() const { return neighbors_; }
   const SimulationConfig& config() const { return config_; }
-  ContactLaw& law() { return config_.law; }
 
   double dt() const { return dt_; }
   double critical_dt() const { return critical_dt_; }
@@ -117,12 +116,9 @@ class Simulation {
   JointCounts joint_counts() const;
   // The cracks since the last drain, sorted by step, then particles and element (deterministic).
   std::vector<Crack> drain_cracks();
-  long cracks_total() const { return cracks_drained_; }
 
   // Recomputes the critical time step (after radii or stiffness change) and dt when automatic.
   void update_time_step();
-  // Forces at the current state without advancing (e.g. after particles were moved by hand).
-  void refresh_forces();
 
  private:
   void evaluate_forces(double dt);
@@ -138,9 +134,7 @@ class Simulation {
   std::vector<WallLoad<Dim>> wall_loads_;
   FlatJointStore<Dim> joints_;
   CrackBuffer<Dim> cracks_;
-  long cracks_drained_ = 0;
   EnergyBalance energy_;
-  double wall_dissipated_ = 0;  // of the last evaluation
   double dt_ = 0, critical_dt_ = 0, time_ = 0;
   long step_ = 0;
 };

@@ -328,18 +328,16 @@ DissipationSums compute_contacts_with_joints(const Particles<Dim>& p, const Cont
       if (out.separated) joints.is_joint(c) = 0;  // spec: a fully broken, open joint is deleted
       for (int k = 0; k < Dim; ++k) shear(c, k) = 0.0;
     } else {
-      const double kn = pair_normal_stiffness<Dim>(radius(a), radius(b), law);
-      const double reduced_mass = mass(a) * mass(b) / (mass(a) + mass(b));
       Vec<Dim> fs = load<Dim>(shear, c);
-      const auto f = linear_contact_law<Dim>(g.normal, g.gap, g.relative_velocity, kn, reduced_mass, law, dt, fs);
+      const auto f = linear_pair_force<Dim>(g, xa, radius(a), mass(a), xb, radius(b), mass(b), law, dt, fs);
       store<Dim>(shear, c, fs);
-      f_b = f.on_b;
-      m_a = cross(g.point - xa, -f.on_b);
-      m_b = cross(g.point - xb, f.on_b);
-      energy(c) = f.elastic_energy;
-      touching(c) = f.touching ? 1 : 0;
+      f_b = f.contact.on_b;
+      m_a = f.moment_on_a;
+      m_b = f.moment_on_b;
+      energy(c) = f.contact.elastic_energy;
+      touching(c) = f.contact.touching ? 1 : 0;
       DissipationSums d;
-      d.v[kSlipLoss] = f.dissipated;
+      d.v[kSlipLoss] = f.contact.dissipated;
       lost += d;
     }
     store<Dim>(force, c, f_b);

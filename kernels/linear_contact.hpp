@@ -116,6 +116,25 @@ KOKKOS_INLINE_FUNCTION PairGeometry<Dim> pair_geometry(const Vec<Dim>& xa, const
   return g;
 }
 
+// The linear law between two particles, with the moments about their centres.
+template <int Dim>
+struct PairForce {
+  ContactForce<Dim> contact;
+  Spin<Dim> moment_on_a, moment_on_b;
+};
+
+template <int Dim>
+KOKKOS_INLINE_FUNCTION PairForce<Dim> linear_pair_force(const PairGeometry<Dim>& g, const Vec<Dim>& xa, double ra,
+                                                        double ma, const Vec<Dim>& xb, double rb, double mb,
+                                                        const ContactLaw& law, double dt, Vec<Dim>& shear_force) {
+  const double kn = pair_normal_stiffness<Dim>(ra, rb, law);
+  PairForce<Dim> out;
+  out.contact = linear_contact_law<Dim>(g.normal, g.gap, g.relative_velocity, kn, ma * mb / (ma + mb), law, dt, shear_force);
+  out.moment_on_a = cross(g.point - xa, -out.contact.on_b);
+  out.moment_on_b = cross(g.point - xb, out.contact.on_b);
+  return out;
+}
+
 // Dissipation of one force evaluation over all particle pairs.
 template <int Dim>
 double compute_linear_contacts(const Particles<Dim>& p, const ContactStore<Dim>& s, const ContactLaw& law, double dt) {
@@ -126,20 +145,19 @@ double compute_linear_contacts(const Particles<Dim>& p, const ContactStore<Dim>&
   double dissipated = 0.0;
   Kokkos::parallel_reduce("linear_contacts", s.count, KOKKOS_LAMBDA(int c, double& lost) {
     const int a = first(c), b = second(c);
-    const auto g = pair_geometry<Dim>(load<Dim>(x, a), load<Dim>(v, a), load<kSpinDim<Dim>>(omega, a), radius(a),
-                                      load<Dim>(x, b), load<Dim>(v, b), load<kSpinDim<Dim>>(omega, b), radius(b));
-    const double kn = pair_normal_stiffness<Dim>(radius(a), radius(b), law);
-    const double reduced_mass = mass(a) * mass(b) / (mass(a) + mass(b));
+    const Vec<Dim> xa = load<Dim>(x, a), xb = load<Dim>(x, b);
+    const auto g = pair_geometry<Dim>(xa, load<Dim>(v, a), load<kSpinDim<Dim>>(omega, a), radius(a),
+                                      xb, load<Dim>(v, b), load<kSpinDim<Dim>>(omega, b), radius(b));
     Vec<Dim> fs = load<Dim>(shear, c);
-    const auto f = linear_contact_law<Dim>(g.normal, g.gap, g.relative_velocity, kn, reduced_mass, law, dt, fs);
+    const auto f = linear_pair_force<Dim>(g, xa, radius(a), mass(a), xb, radius(b), mass(b), law, dt, fs);
     store<Dim>(shear, c, fs);
-    store<Dim>(force, c, f.on_b);
-    store<kSpinDim<Dim>>(m_first, c, cross(g.point - load<Dim>(x, a), -f.on_b));
-    store<kSpinDim<Dim>>(m_second, c, cross(g.point - load<Dim>(x, b), f.on_b));
-    energy(c) = f.elastic_energy;
-    magnitude(c) = norm(f.on_b);
-    touching(c) = f.touching ? 1 : 0;
-    lost += f.dissipated;
+    store<Dim>(force, c, f.contact.on_b);
+    store<kSpinDim<Dim>>(m_first, c, f.moment_on_a);
+    store<kSpinDim<Dim>>(m_second, c, f.moment_on_b);
+    energy(c) = f.contact.elastic_energy;
+    magnitude(c) = norm(f.contact.on_b);
+    touching(c) = f.contact.touching ? 1 : 0;
+    lost += f.contact.dissipated;
   }, dissipated);
   return dissipated;
 }

@@ -69,6 +69,24 @@ TEST_CASE("triaxial peak strength grows with confinement and fits a Mohr-Coulomb
   CHECK(fit.friction_angle < 70.0);
 }
 
+TEST_CASE("a bonded 3D cylinder (Table 3 strengths) reaches a peak, softens and cracks", "[laboratory][flat-joint][3d]") {
+  const Scene base = small_bonded();
+  Scene scene = parse_scene(base.source_text, base.source_name,
+                            {"dimension=3", "specimen.shape=\"cylinder\"", "specimen.mean_radius=0.8e-3",
+                             "specimen.porosity=0.43", "flat_joint.tensile_strength=26e6", "flat_joint.cohesion=40e6",
+                             "loading.max_axial_strain=0.08"});
+  scene.output.file = testing::scratch("ucs3d.h5").string();
+  RunOptions quiet;
+  quiet.quiet = true;
+  const RunSummary s = run_scene(scene, quiet);
+  REQUIRE(s.joints > 0);
+  REQUIRE(s.curve.valid);
+  CHECK(s.curve.post_peak_drop);
+  CHECK(s.curve.initial_modulus < s.curve.modulus);
+  CHECK(s.tension_cracks + s.shear_cracks > 0);
+  CHECK(s.bonds_intact < s.bonds_installed);
+}
+
 TEST_CASE("a Mohr-Coulomb fit recovers cohesion and friction angle from exact peaks", "[analysis]") {
   // sigma1 = sigma3 (1 + sin phi)/(1 - sin phi) + 2 c cos phi / (1 - sin phi), c = 2 MPa, phi = 30 deg.
   const double c = 2e6, phi = 30.0 * M_PI / 180.0;

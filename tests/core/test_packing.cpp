@@ -102,6 +102,24 @@ TEST_CASE("a 3D cylinder packing reaches its target porosity, relaxed, and repea
   packs_to_target<3>();
 }
 
+TEST_CASE("a 3D prism packs inside its six walls to a small locked-in stress", "[packing][3d]") {
+  Scene s = small_scene(3);
+  s.specimen.shape = "prism";
+  s.specimen.depth = 0.010;
+  s.specimen.porosity = 0.42;
+  Progress quiet(false, 1.0);
+  const SpecimenData a = pack_specimen<3>(s, quiet);
+  // Jams near the cylinder's porosity (seen: 0.4276 for a 0.42 target).
+  CHECK(std::fabs(a.porosity - s.specimen.porosity) < 0.01);
+  CHECK(a.locked_in_stress == Approx(s.specimen.locked_in_stress).epsilon(0.05));
+  for (size_t i = 0; i < a.count(); ++i)
+    for (int k = 0; k < 3; ++k) {
+      const double extent = k == 0 ? a.width : (k == 1 ? a.depth : a.height);
+      REQUIRE(a.x[i * 3 + k] > 0.0);
+      REQUIRE(a.x[i * 3 + k] < extent);
+    }
+}
+
 TEST_CASE("radii are drawn uniformly in [Rmin, Rmax] with the scene's ratio and mean", "[packing]") {
   Scene s = small_scene(2);
   s.specimen.width = 0.05;
