@@ -127,6 +127,13 @@ class LaboratoryTest {
   double max_wall_speed() const { return 10.0 * scene_.loading.platen_speed; }
   SpecimenMeasure measure() const { return measure_specimen<Dim>(sim_.walls(), sim_.wall_loads()); }
 
+  // Progress line and particle frames (output.frame_interval; 0: first and last only).
+  void after_step(long stage_step) {
+    progress_.update(stage_step, sim_.time());
+    const int every = scene_.output.frame_interval;
+    if (every > 0 && sim_.step_count() % every == 0) write_frame();
+  }
+
   void reference() {
     height0_ = measure().height;
     x_reference_ = typename Particles<Dim>::Vectors("x_reference", particles_.count);
@@ -181,7 +188,7 @@ class LaboratoryTest {
     for (long s = 1; s <= ld.max_confinement_steps; ++s) {
       servo_walls(sim_.walls(), sim_.wall_loads(), target, ld.servo_gain, sim_.dt(), max_wall_speed(), true);
       sim_.step();
-      progress_.update(s, sim_.time());
+      after_step(s);
       if (s % scene_.output.sample_interval != 0) continue;
       const auto m = sample();
       const double tol = ld.confinement_tolerance * target;
@@ -211,7 +218,7 @@ class LaboratoryTest {
     for (long s = 1;; ++s) {
       servo_walls(sim_.walls(), sim_.wall_loads(), sigma3(), ld.servo_gain, sim_.dt(), max_wall_speed(), false);
       sim_.step();
-      progress_.update(s, sim_.time());
+      after_step(s);
       if (s % scene_.output.sample_interval != 0) continue;
       const auto m = sample();
       const double deviator = m.axial_stress - m.lateral_stress;

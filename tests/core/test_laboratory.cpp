@@ -39,6 +39,7 @@ Scene small_triaxial(int dimension) {
   s.loading.platen_speed = 0.02;
   s.loading.max_axial_strain = 0.01;
   s.output.sample_interval = 100;
+  s.output.frame_interval = 2000;
   s.output.file = (fs::temp_directory_path() / ("fjdem_lab_" + std::to_string(dimension) + "d_" +
                                                 std::to_string(getpid()) + ".h5")).string();
   return s;
@@ -70,6 +71,8 @@ void triaxial_holds_confinement() {
   // A frictional granular specimen carries a deviator under confinement.
   CHECK(*std::max_element(deviator.begin(), deviator.end()) > 0.2 * scene.loading.confining_stress);
   CHECK(summary.energy_error < 1e-2);
+  // Particle frames: the first, one every frame_interval steps, and the last.
+  CHECK(read_column(scene.output.file, "/frames/time").size() == 2 + static_cast<size_t>(summary.steps / 2000));
   fs::remove(scene.output.file);
 }
 
