@@ -20,7 +20,7 @@ double container_volume(const Scene& s) {
   return sp.width * sp.depth * sp.height;
 }
 
-double ball_volume(int dimension, double r) { return dimension == 2 ? kPi * r * r : 4.0 / 3.0 * kPi * r * r * r; }
+double ball_volume(int dimension, double r) { return dimension == 2 ? particle_volume<2>(r) : particle_volume<3>(r); }
 
 }  // namespace
 
@@ -173,7 +173,7 @@ SpecimenData pack_specimen(const Scene& scene, Progress& progress) {
 
   const auto measure = measure_specimen<Dim>(sim.walls(), sim.wall_loads());
   double solid = 0.0;
-  for (double r : packed.radius) solid += ball_volume(Dim, r);
+  for (double r : packed.radius) solid += particle_volume<Dim>(r);
   packed.porosity = 1.0 - solid / measure.volume;
   packed.coordination = sim.coordination();
   packed.locked_in_stress = 0.5 * (measure.axial_stress + measure.lateral_stress);

@@ -274,7 +274,7 @@ void Simulation<Dim>::step() {
     energy_.gravity_work += power * dt;  // x advanced by v dt exactly
   }
 
-  std::vector<double> power_before(walls_.count);
+  double power_before[kMaxWalls];
   for (int w = 0; w < walls_.count; ++w) {
     auto& wall = walls_.wall[w];
     power_before[w] = wall_loads_[w].power;
