@@ -25,10 +25,32 @@ if(FJDEM_ENABLE_CUDA)
 endif()
 
 file(GLOB FJDEM_CORE_SOURCES CONFIGURE_DEPENDS core/*.cpp coupling/*.cpp)
-add_library(fjdem_core STATIC ${FJDEM_CORE_SOURCES})
+# Sources that include toml++ are host code that must not include Kokkos: they are built without
+# Kokkos, so that a CUDA build compiles them with the host compiler (nvcc 13 cannot parse
+# toml++ 3.3's table.h). docs/gpu.md
+set(FJDEM_HOST_ONLY_SOURCES)
+foreach(source ${FJDEM_CORE_SOURCES})
+  file(STRINGS ${source} toml_include REGEX "#include <toml\\+\\+/")
+  if(toml_include)
+    list(APPEND FJDEM_HOST_ONLY_SOURCES ${source})
+  endif()
+endforeach()
+list(REMOVE_ITEM FJDEM_CORE_SOURCES ${FJDEM_HOST_ONLY_SOURCES})
+add_library(fjdem_host OBJECT ${FJDEM_HOST_ONLY_SOURCES})
+target_include_directories(fjdem_host PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(fjdem_host PRIVATE Eigen3::Eigen tomlplusplus::tomlplusplus)
+target_compile_definitions(fjdem_host PRIVATE FJDEM_VERSION="${PROJECT_VERSION}")
+target_compile_options(fjdem_host PRIVATE -Wall -Wextra)
+add_library(fjdem_core STATIC ${FJDEM_CORE_SOURCES} $<TARGET_OBJECTS:fjdem_host>)
 target_include_directories(fjdem_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${HDF5_INCLUDE_DIRS})
 target_link_libraries(fjdem_core PUBLIC Kokkos::kokkos Eigen3::Eigen tomlplusplus::tomlplusplus ${HDF5_C_LIBRARIES})
 target_compile_definitions(fjdem_core PUBLIC FJDEM_VERSION="${PROJECT_VERSION}" ${HDF5_DEFINITIONS})
+# Eigen is host-only here (coupling/): under nvcc it would mark its functions __host__ __device__
+# and warn on every file that includes it.
+target_compile_definitions(fjdem_core PUBLIC EIGEN_NO_CUDA)
+# `fjdem report` runs this script (core/export.cpp); FJDEM_REPORT_SCRIPT in the environment overrides it.
+set_property(SOURCE core/export.cpp APPEND PROPERTY COMPILE_DEFINITIONS
+             FJDEM_REPORT_SCRIPT="${CMAKE_CURRENT_SOURCE_DIR}/scripts/report/report.py")
 target_compile_options(fjdem_core PRIVATE -Wall -Wextra)
 
 add_executable(fjdem apps/fjdem.cpp)

@@ -6,7 +6,11 @@
 #include <iostream>
 #include <sstream>
 
+#include "core/bvalue.hpp"
+#include "core/calibration.hpp"
+#include "core/checkpoint.hpp"
 #include "core/errors.hpp"
+#include "core/export.hpp"
 #include "core/laboratory.hpp"
 #include "core/packing.hpp"
 #include "core/scene.hpp"
@@ -29,16 +33,21 @@ int main(int argc, char** argv) {
   app.require_subcommand(1);
 
   std::string scene_path, output;
-  std::vector<std::string> overrides;
+  std::vector<std::string> overrides, set_files;
   bool quiet = false;
   auto add_common = [&](CLI::App* cmd) {
     cmd->add_option("scene", scene_path, "scene file (TOML)")->required();
     cmd->add_option("--set", overrides, "override a scene key: --set loading.confining_stress=3e6");
+    cmd->add_option("--set-file", set_files,
+                    "override the scene keys of a TOML fragment (e.g. a calibration result), before any --set");
   };
   auto* run = app.add_subcommand("run", "pack (or load) the specimen and run the scene's test");
   add_common(run);
   run->add_option("--output,-o", output, "output HDF5 file (default: output.file of the scene)");
   run->add_flag("--quiet,-q", quiet, "no progress line, no warnings");
+  std::string restart;
+  run->add_option("--restart", restart,
+                  "go on from a checkpoint, appending to the run's output (docs/checkpoint.md); the scene must be the same");
   std::string series;
   run->add_option("--series", series,
                   "run once per value, packing once, and fit Mohr-Coulomb: --series loading.confining_stress=1e6,3e6,5e6");
@@ -48,6 +57,26 @@ int main(int argc, char** argv) {
   pack->add_flag("--quiet,-q", quiet, "no progress line");
   auto* check = app.add_subcommand("check", "validate the scene and print every resolved parameter");
   add_common(check);
+  std::string ae_file;
+  double ae_bin = 0;
+  int ae_window = 0;
+  auto* ae = app.add_subcommand("ae", "acoustic-emission statistics of a run (b-values, R-values, stages), CSV beside it");
+  ae->add_option("file", ae_file, "output HDF5 file of a run made with acoustic_emission.enabled")->required();
+  ae->add_option("--bin", ae_bin, "magnitude bin (default: the run's acoustic_emission.magnitude_bin)")
+      ->check(CLI::PositiveNumber);
+  ae->add_option("--window", ae_window, "events per sliding b-value window (default: the run's acoustic_emission.window_events)")
+      ->check(CLI::PositiveNumber);
+  std::string run_file;
+  auto* export_csv = app.add_subcommand("export", "write every table of a run as RUN_<table>.csv beside it");
+  export_csv->add_option("file", run_file, "output HDF5 file of a run")->required();
+  std::string targets_path;
+  auto* calibrate = app.add_subcommand("calibrate", "fit micro-parameters to laboratory targets (docs/calibration.md)");
+  calibrate->add_option("targets", targets_path, "targets file (TOML)")->required();
+  calibrate->add_flag("--quiet,-q", quiet, "no progress line");
+  bool check_targets = false;
+  calibrate->add_flag("--check", check_targets, "validate the targets file against its scene and print the plan; run nothing");
+  auto* report = app.add_subcommand("report", "draw the figures and summary of a run into RUN_report/ (Python)");
+  report->add_option("file", run_file, "output HDF5 file of a run")->required();
 
   try {
     app.parse(argc, argv);
@@ -57,6 +86,27 @@ int main(int argc, char** argv) {
   }
 
   try {
+    if (ae->parsed()) {
+      std::cout << fjdem::ae_report(ae_file, ae_bin, ae_window) << std::flush;
+      return 0;
+    }
+    if (export_csv->parsed()) {
+      for (const auto& csv : fjdem::export_tables(run_file)) std::printf("%s\n", csv.c_str());
+      return 0;
+    }
+    if (report->parsed()) return fjdem::run_report(run_file);
+    if (calibrate->parsed()) {
+      fjdem::CalibrateOptions calibration;
+      calibration.quiet = quiet;
+      calibration.check_only = check_targets;
+      const auto result = fjdem::calibrate(fjdem::load_calibration(targets_path), calibration);
+      return result.converged || check_targets ? 0 : 1;
+    }
+    std::vector<std::string> fragment_then_set;
+    for (const auto& f : set_files)
+      for (const auto& o : fjdem::fragment_overrides(f)) fragment_then_set.push_back(o);
+    fragment_then_set.insert(fragment_then_set.end(), overrides.begin(), overrides.end());
+    overrides = fragment_then_set;
     const fjdem::Scene scene = fjdem::load_scene(scene_path, overrides);
     if (check->parsed()) {
       print_check(scene);
@@ -70,6 +120,8 @@ int main(int argc, char** argv) {
     options.output = output;
     options.quiet = quiet;
     options.pack_only = pack->parsed();
+    options.restart = restart;
+    if (!restart.empty() && !series.empty()) throw fjdem::InputError("--restart goes on with one run, not a --series");
     if (!series.empty()) {
       const auto eq = series.find('=');
       if (eq == std::string::npos || eq == 0 || eq + 1 == series.size())
@@ -88,6 +140,9 @@ int main(int argc, char** argv) {
   } catch (const fjdem::InputError& e) {
     std::fprintf(stderr, "fjdem: error: %s\n", e.what());
     return 2;
+  } catch (const fjdem::Interrupted& e) {
+    std::fprintf(stderr, "fjdem: %s\n", e.what());
+    return 128 + e.signal;  // the shell's convention: 130 for SIGINT, 143 for SIGTERM
   } catch (const fjdem::RuntimeError& e) {
     std::fprintf(stderr, "fjdem: run stopped: %s\n", e.what());
     return 2;

@@ -2,10 +2,14 @@
 // isotropically and drive the platens (spec: specimen-and-loading.md, Loading), writing the
 // time series and the crack catalogue, and analysing the curve at the end.
 #pragma once
+#include <cstdint>
 #include <string>
 #include <vector>
 
 #include "analysis.hpp"
+#include "coupling/membrane_summary.hpp"
+#include "bvalue.hpp"
+#include "fabric.hpp"
 #include "output.hpp"
 #include "scene.hpp"
 
@@ -15,6 +19,7 @@ struct RunOptions {
   std::string output;  // overrides output.file when not empty
   bool quiet = false;
   bool pack_only = false;  // stop after packing (fjdem pack)
+  std::string restart;     // a checkpoint to go on from (fjdem run --restart, docs/checkpoint.md)
 };
 
 // What the end-of-run table shows.
@@ -40,6 +45,13 @@ struct RunSummary {
   std::string stop_reason;
   double energy_error = 0;  // relative to the work done
   CurveAnalysis curve;
+  FabricTrace fabric;  // a (and b) at the start of loading, the peak and the end, when fabric is on
+  AeStatistics acoustic_emission;  // the catalogue's statistics, when acoustic emission is on
+  MembraneRunSummary membrane_dic;  // the membrane and the virtual DIC, when the scene has them
+  long restarted_from_step = -1;   // the checkpoint's step, when the run went on from one
+  std::string checkpoint_file;
+  std::uint64_t checkpoint_bytes = 0;  // of the last checkpoint this process wrote (0: none)
+  double checkpoint_seconds = 0;       // its write time, s
 };
 
 RunSummary run_scene(const Scene& scene, const RunOptions& options);
@@ -52,6 +64,10 @@ std::vector<RunSummary> run_series(const Scene& scene, const std::string& key, c
 // The columns of the time_series and cracks tables, in order.
 const std::vector<std::string>& time_series_columns();
 const std::vector<std::string>& crack_columns();
+// The tables written at the end of the loading stage (docs/output.md): one row of the curve
+// analysis, one row per damage stage.
+const std::vector<std::string>& curve_analysis_columns();
+const std::vector<std::string>& damage_stage_columns();
 
 std::string format_summary(const RunSummary& summary);
 // Peak strengths of a confinement series and their Mohr-Coulomb fit.

@@ -5,6 +5,7 @@
 #include <hdf5.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <ctime>
 #include <filesystem>
 #include <iostream>
@@ -22,6 +23,9 @@ namespace {
 constexpr hsize_t kRowsPerChunk = 1024;
 // Entries per chunk of /frames/step and /frames/time.
 constexpr hsize_t kFramesPerChunk = 64;
+// Rows per chunk of a frame-rows field (joint_frames): a frame of a few thousand joints fills
+// about one chunk, which deflate then compresses well.
+constexpr hsize_t kFrameRowsPerChunk = 4096;
 // Metadata is allocated in pages of this size, so that no piece of it straddles a page of the
 // operating system: a write() cut short by SIGKILL stops at such a page boundary, and a piece
 // of metadata cut in two would fail its checksum for every later reader (docs/output.md).
@@ -31,7 +35,7 @@ constexpr hsize_t kMaxChunkBytes = 0xFFFFFFFFull;
 
 // Fill values of the appendable datasets: what an entry extended but never written reads as.
 const double kMissing = std::numeric_limits<double>::quiet_NaN();
-const std::int64_t kMissingStep = -1;
+const std::int64_t kMissingStep = -1;  // also the fill value of every integer dataset
 
 // A SWMR reader retries a piece of metadata whose checksum fails, doubling a nanosecond sleep
 // each time; HDF5's default of 100 attempts would wait for ever on a file whose writer died
@@ -132,6 +136,15 @@ struct Table {
   std::vector<std::string> column_names;
   std::vector<Series> columns;
   std::vector<std::vector<double>> pending;  // per column, the rows not yet written
+  std::uint64_t rows = 0;                    // written and pending
+};
+
+// Frames with a varying number of rows: the rows of all frames concatenated, one dataset per field.
+struct FrameRows {
+  std::vector<RowField> fields;
+  std::vector<Series> series;
+  Series offset, count;
+  std::int64_t rows = 0;  // rows written, over all frames
 };
 
 }  // namespace
@@ -143,6 +156,7 @@ struct OutputFile::Impl {
   bool closed = false;
   bool specimen_written = false;
   std::map<std::string, Table> tables;
+  std::map<std::string, FrameRows> frame_rows;
 
   bool frames_defined = false;
   std::size_t particles = 0;
@@ -150,6 +164,31 @@ struct OutputFile::Impl {
   std::vector<Series> field_series;
   Series step;
   Series time;
+  std::string created;  // /meta@time
+
+  // Reopened to go on from a checkpoint (the append constructor): the declarations open the
+  // groups and datasets that exist instead of creating them, and start() cuts every appendable
+  // dataset back to its length at the checkpoint (append_sizes).
+  bool appending = false;
+  std::map<std::string, std::uint64_t> append_sizes;
+
+  // Every appendable dataset; a new kind of appendable dataset must join here, so that
+  // checkpoints count it and a restart cuts it back.
+  template <class F>
+  void for_each_series(F&& visit) {
+    for (auto& entry : tables)
+      for (auto& column : entry.second.columns) visit(column);
+    for (auto& entry : frame_rows) {
+      for (auto& field : entry.second.series) visit(field);
+      visit(entry.second.offset);
+      visit(entry.second.count);
+    }
+    for (auto& field : field_series) visit(field);
+    if (frames_defined) {
+      visit(step);
+      visit(time);
+    }
+  }
 
   [[noreturn]] void fail(const std::string& what) const {
     throw RuntimeError("output file \"" + path + "\": cannot " + what + ": " + hdf5_message());
@@ -179,6 +218,7 @@ struct OutputFile::Impl {
   }
 
   Hid create_group(hid_t parent, const std::string& name, const std::string& full) {
+    if (appending) return Hid(check(H5Gopen2(parent, name.c_str(), H5P_DEFAULT), "open group " + full), H5Gclose);
     return Hid(check(H5Gcreate2(parent, name.c_str(), H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT),
                      "create group " + full),
                H5Gclose);
@@ -187,6 +227,7 @@ struct OutputFile::Impl {
   // Writes a scalar attribute of a fixed-size type.
   void write_attribute(hid_t object, const std::string& object_name, const char* name,
                        hid_t file_type, hid_t memory_type, const void* value) {
+    if (appending) return;  // written when the file was created
     const std::string what = "write attribute " + object_name + "@" + name;
     Hid space(check(H5Screate(H5S_SCALAR), what), H5Sclose);
     Hid attribute(check(H5Acreate2(object, name, file_type, space.get(), H5P_DEFAULT, H5P_DEFAULT),
@@ -214,6 +255,7 @@ struct OutputFile::Impl {
   // A 1D attribute of variable-length strings.
   void write_attribute(hid_t object, const std::string& object_name, const char* name,
                        const std::vector<std::string>& v) {
+    if (appending) return;
     const std::string what = "write attribute " + object_name + "@" + name;
     Hid type = string_type();
     check(type.get(), "make a string type");
@@ -286,6 +328,7 @@ struct OutputFile::Impl {
   Series create_series(hid_t parent, const std::string& name, const std::string& full,
                        hid_t file_type, hid_t fill_type, const void* fill,
                        const std::vector<hsize_t>& record, hsize_t chunk_entries, bool compress) {
+    if (appending) return open_series(parent, name, full, record);
     const std::string what = "create dataset " + full;
     std::vector<hsize_t> dims{0}, max_dims{H5S_UNLIMITED}, chunk{chunk_entries};
     for (hsize_t d : record) {
@@ -315,6 +358,46 @@ struct OutputFile::Impl {
                                what),
                          H5Dclose);
     return series;
+  }
+
+  // An appendable dataset of the file being continued; its shape must be (entries, record...).
+  Series open_series(hid_t parent, const std::string& name, const std::string& full,
+                     const std::vector<hsize_t>& record) {
+    Series series;
+    series.name = full;
+    series.record = record;
+    series.dataset = Hid(check(H5Dopen2(parent, name.c_str(), H5P_DEFAULT), "open dataset " + full), H5Dclose);
+    Hid space(check(H5Dget_space(series.dataset.get()), "open dataset " + full), H5Sclose);
+    std::vector<hsize_t> dims(record.size() + 1);
+    if (H5Sget_simple_extent_ndims(space.get()) != static_cast<int>(dims.size()))
+      misuse(full + " does not have the rank this run writes");
+    H5Sget_simple_extent_dims(space.get(), dims.data(), nullptr);
+    if (!std::equal(record.begin(), record.end(), dims.begin() + 1))
+      misuse(full + " does not have the shape per entry that this run writes (another specimen?)");
+    series.size = dims[0];
+    return series;
+  }
+
+  // At a restart: every appendable dataset back to its length at the checkpoint.
+  void cut_back_to_checkpoint() {
+    std::size_t matched = 0;
+    for_each_series([&](Series& series) {
+      auto it = append_sizes.find(series.name);
+      if (it == append_sizes.end()) misuse(series.name + " is not in the checkpoint (written by another scene?)");
+      ++matched;
+      const hsize_t keep = it->second;
+      if (series.size < keep) {
+        misuse(series.name + " has " + std::to_string(series.size) + " entries, fewer than the " +
+               std::to_string(keep) + " counted at the checkpoint: not the output this checkpoint belongs to");
+      }
+      std::vector<hsize_t> dims{keep};
+      dims.insert(dims.end(), series.record.begin(), series.record.end());
+      check(H5Dset_extent(series.dataset.get(), dims.data()), "cut back dataset " + series.name);
+      series.size = keep;
+    });
+    if (matched != append_sizes.size()) misuse("the checkpoint counts datasets that this run does not write");
+    for (auto& entry : tables) entry.second.rows = entry.second.columns.front().size;
+    for (auto& entry : frame_rows) entry.second.rows = static_cast<std::int64_t>(entry.second.series.front().size);
   }
 
   // Extends the dataset by `count` entries and writes them (row-major, `memory_type`).
@@ -392,7 +475,8 @@ OutputFile::OutputFile(const std::string& path, const Scene& scene, const RunInf
   impl_->write_attribute(meta.get(), "/meta", "backend", info.backend);
   impl_->write_attribute(meta.get(), "/meta", "threads", info.threads);
   impl_->write_attribute(meta.get(), "/meta", "seed", scene.seed);
-  impl_->write_attribute(meta.get(), "/meta", "time", iso_time_now());
+  impl_->created = iso_time_now();
+  impl_->write_attribute(meta.get(), "/meta", "time", impl_->created);
   impl_->write_attribute(meta.get(), "/meta", "title", scene.title);
 
   Hid scene_group = impl_->create_group(file, "scene", "/scene");
@@ -409,6 +493,49 @@ OutputFile::OutputFile(const std::string& path, const Scene& scene, const RunInf
   impl_->write_strings(resolved.get(), "values", "/scene/resolved/values", values);
 }
 
+OutputFile::OutputFile(const std::string& path, const std::map<std::string, std::uint64_t>& sizes)
+    : impl_(std::make_unique<Impl>()) {
+  silence_hdf5_errors();
+  Impl& m = *impl_;
+  m.path = path;
+  m.appending = true;
+  m.append_sizes = sizes;
+  const std::string key = "output file \"" + path + "\": ";
+  std::error_code error;
+  if (!std::filesystem::is_regular_file(path, error))
+    throw InputError(key + "no such file: a restart goes on appending to the output its checkpoint was taken with");
+  Hid access_list(H5Pcreate(H5P_FILE_ACCESS), H5Pclose);
+  if (!access_list.valid() ||
+      H5Pset_libver_bounds(access_list.get(), H5F_LIBVER_LATEST, H5F_LIBVER_LATEST) < 0) {
+    m.fail("set up the file access properties");
+  }
+  // A run that was killed leaves the file marked as open by its SWMR writer; HDF5 clears the mark
+  // only through this property of its file access lists, which its own h5clear sets.
+  hbool_t clear = true;
+  if (H5Pexist(access_list.get(), "clear_status_flags") > 0) H5Pset(access_list.get(), "clear_status_flags", &clear);
+  m.file = Hid(H5Fopen(path.c_str(), H5F_ACC_RDWR, access_list.get()), H5Fclose);
+  if (!m.file.valid()) throw InputError(key + "cannot open it to append: " + hdf5_message());
+  Hid meta(H5Gopen2(m.file.get(), "meta", H5P_DEFAULT), H5Gclose);
+  Hid attribute(meta.valid() ? H5Aopen(meta.get(), "time", H5P_DEFAULT) : -1, H5Aclose);
+  Hid type = string_type();
+  char* text = nullptr;
+  if (!attribute.valid() || H5Aread(attribute.get(), type.get(), &text) < 0)
+    throw InputError(key + "no /meta@time: not an fjdem output file");
+  m.created = text ? text : "";
+  if (text) H5free_memory(text);
+}
+
+std::map<std::string, std::uint64_t> OutputFile::dataset_sizes() {
+  Impl& m = *impl_;
+  m.require_started("count the datasets");
+  m.flush();
+  std::map<std::string, std::uint64_t> sizes;
+  m.for_each_series([&](Series& series) { sizes[series.name] = series.size; });
+  return sizes;
+}
+
+const std::string& OutputFile::created() const { return impl_->created; }
+
 OutputFile::~OutputFile() {
   try {
     close();
@@ -421,6 +548,10 @@ void OutputFile::write_specimen(const SpecimenData& specimen) {
   Impl& m = *impl_;
   m.require_declaring("write the specimen");
   if (m.specimen_written) m.misuse("the specimen is already written");
+  if (m.appending) {  // the file holds it since the run began
+    m.specimen_written = true;
+    return;
+  }
   if (specimen.dimension != 2 && specimen.dimension != 3) {
     m.misuse("specimen dimension " + std::to_string(specimen.dimension) + " is not 2 or 3");
   }
@@ -454,7 +585,7 @@ void OutputFile::define_table(const std::string& table, const std::vector<std::s
   Impl& m = *impl_;
   m.require_declaring("define table \"" + table + "\"");
   if (!valid_name(table)) m.misuse("table name \"" + table + "\" is empty or holds a '/'");
-  if (kReservedGroups.count(table) != 0) {
+  if (kReservedGroups.count(table) != 0 || m.frame_rows.count(table) != 0) {
     m.misuse("table name \"" + table + "\" is taken by /" + table);
   }
   if (m.tables.count(table) != 0) m.misuse("table \"" + table + "\" is already defined");
@@ -522,6 +653,7 @@ void OutputFile::define_frames(std::size_t particles, const std::vector<FrameFie
 void OutputFile::start() {
   Impl& m = *impl_;
   m.require_declaring("start SWMR writing");
+  if (m.appending) m.cut_back_to_checkpoint();
   m.check(H5Fstart_swmr_write(m.file.get()), "start SWMR writing");
   m.started = true;
 }
@@ -542,6 +674,90 @@ void OutputFile::append_row(const std::string& table, const std::vector<double>&
              ")");
   }
   for (std::size_t c = 0; c < row.size(); ++c) t.pending[c].push_back(row[c]);
+  ++t.rows;
+}
+
+void OutputFile::define_frame_rows(const std::string& group, const std::vector<RowField>& fields) {
+  Impl& m = *impl_;
+  m.require_declaring("define frame rows \"" + group + "\"");
+  if (!valid_name(group)) m.misuse("frame-rows group name \"" + group + "\" is empty or holds a '/'");
+  if (kReservedGroups.count(group) != 0 || m.tables.count(group) != 0 || m.frame_rows.count(group) != 0) {
+    m.misuse("frame-rows group name \"" + group + "\" is taken by /" + group);
+  }
+  if (fields.empty()) m.misuse("frame-rows group \"" + group + "\" has no fields");
+  std::set<std::string> seen{"offset", "count"};
+  for (const auto& field : fields) {
+    if (!valid_name(field.name) || field.components < 1 || !seen.insert(field.name).second) {
+      m.misuse("field \"" + field.name + "\" of frame-rows group \"" + group +
+               "\": empty, holding a '/', repeated, named offset or count, or without components");
+    }
+  }
+  FrameRows f;
+  f.fields = fields;
+  const std::string full = "/" + group;
+  Hid handle = m.create_group(m.file.get(), group, full);
+  std::vector<std::string> names;
+  for (const auto& field : fields) names.push_back(field.name);
+  m.write_attribute(handle.get(), full, "fields", names);
+  f.offset = m.create_series(handle.get(), "offset", full + "/offset", H5T_STD_I64LE, H5T_NATIVE_INT64,
+                             &kMissingStep, {}, kFramesPerChunk, false);
+  f.count = m.create_series(handle.get(), "count", full + "/count", H5T_STD_I64LE, H5T_NATIVE_INT64,
+                            &kMissingStep, {}, kFramesPerChunk, false);
+  for (const auto& field : fields) {
+    std::vector<hsize_t> record;
+    if (field.components > 1) record.push_back(static_cast<hsize_t>(field.components));
+    if (field.integer) {
+      f.series.push_back(m.create_series(handle.get(), field.name, full + "/" + field.name, H5T_STD_I64LE,
+                                         H5T_NATIVE_INT64, &kMissingStep, record, kFrameRowsPerChunk, true));
+    } else {
+      f.series.push_back(m.create_series(handle.get(), field.name, full + "/" + field.name, H5T_IEEE_F64LE,
+                                         H5T_NATIVE_DOUBLE, &kMissing, record, kFrameRowsPerChunk, true));
+    }
+  }
+  m.frame_rows.emplace(group, std::move(f));
+}
+
+void OutputFile::append_frame_rows(const std::string& group, std::size_t rows, const std::vector<RowValues>& data) {
+  Impl& m = *impl_;
+  m.require_started("append frame rows");
+  auto it = m.frame_rows.find(group);
+  if (it == m.frame_rows.end()) m.misuse("no frame-rows group \"" + group + "\"");
+  FrameRows& f = it->second;
+  if (data.size() != f.fields.size()) {
+    m.misuse("frame rows of " + std::to_string(data.size()) + " fields for \"" + group + "\", defined with " +
+             std::to_string(f.fields.size()));
+  }
+  for (std::size_t k = 0; k < data.size(); ++k) {
+    const RowField& field = f.fields[k];
+    const std::size_t expected = rows * static_cast<std::size_t>(field.components);
+    const std::size_t given = field.integer ? data[k].integer.size() : data[k].real.size();
+    if (given != expected) {
+      m.misuse("field \"" + field.name + "\" of \"" + group + "\" has " + std::to_string(given) + " values, expected " +
+               std::to_string(expected));
+    }
+  }
+  // Fields first, then the frame's offset and count: a reader trusts a frame only once its count
+  // is there (docs/output.md, After a kill).
+  if (rows > 0) {
+    for (std::size_t k = 0; k < data.size(); ++k) {
+      if (f.fields[k].integer) m.append(f.series[k], rows, H5T_NATIVE_INT64, data[k].integer.data());
+      else m.append(f.series[k], rows, H5T_NATIVE_DOUBLE, data[k].real.data());
+    }
+  }
+  const std::int64_t offset = f.rows, count = static_cast<std::int64_t>(rows);
+  m.append(f.offset, 1, H5T_NATIVE_INT64, &offset);
+  m.append(f.count, 1, H5T_NATIVE_INT64, &count);
+  f.rows += count;
+}
+
+std::uint64_t OutputFile::rows(const std::string& table) const {
+  auto it = impl_->tables.find(table);
+  return it == impl_->tables.end() ? 0 : it->second.rows;
+}
+
+std::vector<std::string> OutputFile::columns(const std::string& table) const {
+  auto it = impl_->tables.find(table);
+  return it == impl_->tables.end() ? std::vector<std::string>{} : it->second.column_names;
 }
 
 void OutputFile::append_frame(std::int64_t step, double time,
@@ -575,6 +791,34 @@ void OutputFile::flush() {
   impl_->flush();
 }
 
+void OutputFile::overwrite_column(const std::string& table, const std::string& column,
+                                  const std::vector<double>& values) {
+  Impl& m = *impl_;
+  m.require_started("overwrite a column");
+  auto it = m.tables.find(table);
+  if (it == m.tables.end()) m.misuse("no table \"" + table + "\" to overwrite a column of");
+  Table& t = it->second;
+  const auto at = std::find(t.column_names.begin(), t.column_names.end(), column);
+  if (at == t.column_names.end()) m.misuse("table \"" + table + "\" has no column \"" + column + "\"");
+  m.flush();
+  Series& series = t.columns[static_cast<std::size_t>(at - t.column_names.begin())];
+  const hsize_t count = values.size();
+  if (count > series.size) {
+    m.misuse("cannot overwrite " + std::to_string(count) + " rows of " + series.name + ", which has " +
+             std::to_string(series.size));
+  }
+  if (count == 0) return;
+  const std::string what = "overwrite dataset " + series.name;
+  const hsize_t start = 0;
+  Hid file_space(m.check(H5Dget_space(series.dataset.get()), what), H5Sclose);
+  m.check(H5Sselect_hyperslab(file_space.get(), H5S_SELECT_SET, &start, nullptr, &count, nullptr), what);
+  Hid memory_space(m.check(H5Screate_simple(1, &count, nullptr), what), H5Sclose);
+  m.check(H5Dwrite(series.dataset.get(), H5T_NATIVE_DOUBLE, memory_space.get(), file_space.get(), H5P_DEFAULT,
+                   values.data()),
+          what);
+  m.check(H5Fflush(m.file.get(), H5F_SCOPE_GLOBAL), "flush the file");
+}
+
 void OutputFile::close() {
   Impl& m = *impl_;
   if (m.closed) return;
@@ -582,6 +826,7 @@ void OutputFile::close() {
   m.closed = true;
   m.flush();
   m.tables.clear();
+  m.frame_rows.clear();
   m.field_series.clear();
   m.step.dataset.reset();
   m.time.dataset.reset();

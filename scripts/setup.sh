@@ -7,6 +7,9 @@
 #                 then only build/custom is made
 #   KOKKOS_SRC    build Kokkos from this source folder instead of Debian's trilinos source package
 #   FJDEM_BUILD_TYPE  CMake build type (default Release)
+#   FJDEM_CUDA_CHECK  1: also build a CUDA Kokkos and compile all of fjdem for CUDA in build/cuda
+#                 (nothing runs; needs nvcc); 0: skip; default (auto): 1 where nvcc is found
+#                 (docs/gpu.md)
 set -euo pipefail
 
 repo=$(cd "$(dirname "$0")/.." && pwd)
@@ -18,7 +21,8 @@ mkdir -p "$cache"
 as_root() { if [ "$(id -u)" = 0 ]; then "$@"; else sudo "$@"; fi; }
 
 packages=(build-essential cmake libeigen3-dev libhdf5-dev hdf5-tools catch2 libcli11-dev
-          libtomlplusplus-dev ca-certificates xz-utils)
+          libtomlplusplus-dev ca-certificates xz-utils
+          python3-h5py python3-matplotlib)  # the last two: fjdem report (scripts/report/)
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
@@ -76,6 +80,30 @@ build_kokkos() {  # name, extra cmake args...
   touch "$prefix/.complete"
 }
 
+# nvcc for the CUDA compile check: CUDA's default place first, then PATH.
+find_nvcc() {
+  if [ -x /usr/local/cuda/bin/nvcc ]; then echo /usr/local/cuda/bin/nvcc; else command -v nvcc || true; fi
+}
+
+# A CUDA Kokkos (Serial host + CUDA, sm_80) built with its own nvcc_wrapper. Kokkos 3.4.01 needs
+# scripts/kokkos-cuda13.patch for CUDA 13 (applied to a copy of the source; it is a no-op for older
+# CUDA). Ampere's sm_80 code carries PTX, which newer cards (H100) compile when loading it.
+build_kokkos_cuda() {
+  local prefix=$cache/kokkos-cuda
+  if [ -f "$prefix/.complete" ]; then return; fi
+  local src=${KOKKOS_SRC:-$(fetch_kokkos_source)}
+  local patched=$cache/kokkos-cuda-src
+  rm -rf "$patched"
+  cp -r "$src" "$patched"
+  if grep -q 'set(Kokkos_VERSION_MAJOR 3)' "$patched/CMakeLists.txt" &&
+     grep -q 'set(Kokkos_VERSION_MINOR 4)' "$patched/CMakeLists.txt"; then
+    patch -d "$patched" -p1 --forward --quiet < "$repo/scripts/kokkos-cuda13.patch"
+  fi
+  KOKKOS_SRC=$patched build_kokkos cuda -DKokkos_ENABLE_CUDA=ON -DKokkos_ENABLE_CUDA_LAMBDA=ON \
+    -DKokkos_ARCH_AMPERE80=ON -DCMAKE_CXX_COMPILER="$patched/bin/nvcc_wrapper"
+  rm -rf "$patched"  # the install has its own nvcc_wrapper
+}
+
 build_fjdem() {  # build dir, Kokkos prefix, extra cmake args...
   local dir=$1 prefix=$2; shift 2
   cmake -S "$repo" -B "$dir" -DCMAKE_BUILD_TYPE="$build_type" -DKokkos_ROOT="$prefix" "$@" >/dev/null
@@ -89,4 +117,21 @@ else
   build_kokkos openmp -DKokkos_ENABLE_OPENMP=ON
   build_fjdem "$repo/build/serial" "$cache/kokkos-serial"
   build_fjdem "$repo/build/openmp" "$cache/kokkos-openmp" -DFJDEM_SERIAL_REFERENCE="$repo/build/serial/fjdem"
+  nvcc=$(find_nvcc)
+  cuda_check=${FJDEM_CUDA_CHECK:-auto}
+  if [ "$cuda_check" = 0 ]; then
+    :
+  elif [ -z "$nvcc" ]; then
+    echo "setup: no nvcc (looked in /usr/local/cuda/bin and PATH): CUDA compile check skipped"
+    [ "$cuda_check" != 1 ] || exit 1
+  else
+    echo "== CUDA compile check (no GPU run): Kokkos CUDA (sm_80) and all of fjdem with $nvcc"
+    export PATH="$(dirname "$nvcc"):$PATH"  # nvcc_wrapper calls nvcc
+    start=$SECONDS
+    build_kokkos_cuda
+    # The host compiler stays CMAKE_CXX_COMPILER: Kokkos's launcher hands every file that
+    # includes Kokkos to nvcc_wrapper.
+    build_fjdem "$repo/build/cuda" "$cache/kokkos-cuda" -DFJDEM_ENABLE_CUDA=ON
+    echo "== CUDA compile check passed ($(( (SECONDS - start) / 60 )) min $(( (SECONDS - start) % 60 )) s)"
+  fi
 fi
