@@ -59,6 +59,8 @@ target_link_libraries(fjdem PRIVATE fjdem_core CLI11::CLI11)
 if(FJDEM_BUILD_BENCH)
   add_executable(fjdem_bench_throughput bench/throughput.cpp)
   target_link_libraries(fjdem_bench_throughput PRIVATE fjdem_core)
+  add_executable(fjdem_bench_fabric bench/fabric_cost.cpp)
+  target_link_libraries(fjdem_bench_fabric PRIVATE fjdem_core)
 endif()
 
 if(FJDEM_BUILD_TESTS)

@@ -125,6 +125,10 @@ const Key kKeys[] = {
     {FJDEM_KEY(output.sample_interval), at_least(1)},
     {FJDEM_KEY(output.frame_interval), at_least(0)},
     {FJDEM_KEY(output.progress_interval), above(0), "s"},
+
+    {FJDEM_KEY(fabric.enabled)},
+    {FJDEM_KEY(fabric.interval), at_least(1), "samples"},
+    {FJDEM_KEY(fabric.rose_bins), closed(4, 360), "bins"},
 };
 
 #undef FJDEM_KEY

@@ -85,6 +85,13 @@ struct OutputParams {
   double progress_interval = 0.5;  // s between progress-line updates on a terminal
 };
 
+// Fabric and contact-force anisotropy (docs/fabric.md): nothing is computed when not enabled.
+struct FabricParams {
+  bool enabled = false;
+  int interval = 1;     // time-series samples between rows of the fabric table
+  int rose_bins = 36;   // 2D: bins over [0, pi); 3D: beta bins over [0, 2 pi), rose_bins / 4 theta bins
+};
+
 struct Scene {
   std::string title;
   int dimension = 2;
@@ -97,6 +104,7 @@ struct Scene {
   WallParams walls;
   LoadingParams loading;
   OutputParams output;
+  FabricParams fabric;
 
   std::string source_text;  // the scene file as given
   std::string source_name;  // its path

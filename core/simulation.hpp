@@ -94,6 +94,8 @@ class Simulation {
   const WallSet<Dim>& walls() const { return walls_; }
   const std::vector<WallLoad<Dim>>& wall_loads() const { return wall_loads_; }
   const ContactStore<Dim>& contacts() const { return contacts_; }
+  // Flat-joint state per contact (empty Views when flat joints are off).
+  const FlatJointStore<Dim>& joints() const { return joints_; }
   const NeighborSearch<Dim>& neighbors() const { return neighbors_; }
   const SimulationConfig& config() const { return config_; }
 
