@@ -386,30 +386,46 @@ TEST_CASE("fabric off launches no fabric kernel, allocates nothing for it and wr
   std::filesystem::remove(on.output.file);
 }
 
-TEST_CASE("a small bonded test with fabric on writes a fabric row per sample and a summary trace", "[fabric]") {
-  Scene s = tiny_packing(true);
-  s.flat_joint.enabled = true;
-  s.flat_joint.bonded_fraction = 0.8;
-  s.loading.mode = "uniaxial";
-  s.loading.max_axial_strain = 0.01;
-  s.output.sample_interval = 100;
-  s.fabric.interval = 2;
-  RunOptions quiet;
-  quiet.quiet = true;
-  const RunSummary summary = run_scene(s, quiet);
-  const auto samples = testing::read_column(s.output.file, "/time_series/step");
-  const auto rows = testing::read_column(s.output.file, "/fabric/step");
-  // One row at the start of loading, one every second sample, one at the end when the last
-  // sample had none.
-  CHECK(rows.size() == 1 + samples.size() / 2 + samples.size() % 2);
-  const auto all = testing::read_column(s.output.file, "/fabric/all_count");
-  const auto bonded = testing::read_column(s.output.file, "/fabric/bonded_count");
-  const auto unbonded = testing::read_column(s.output.file, "/fabric/unbonded_count");
-  for (size_t k = 0; k < all.size(); ++k) CHECK(all[k] == bonded[k] + unbonded[k]);
-  REQUIRE(summary.fabric.enabled);
-  CHECK(std::isfinite(summary.fabric.start.a[kAllContacts]));
-  CHECK(std::isfinite(summary.fabric.end.a[kAllContacts]));
-  CHECK(summary.fabric.start.axial_strain == 0.0);
-  CHECK_THAT(format_summary(summary), Catch::Contains("fabric (start / peak / end"));
-  std::filesystem::remove(s.output.file);
+TEST_CASE("small bonded 2D and 3D tests with fabric on write a fabric row per sample and a summary trace", "[fabric]") {
+  for (int dimension : {2, 3}) {
+    INFO(dimension << "D");
+    Scene s = tiny_packing(true);
+    if (dimension == 3) {
+      s.dimension = 3;
+      s.specimen.shape = "cylinder";
+      s.specimen.width = 0.010;
+      s.specimen.height = 0.012;
+      s.specimen.mean_radius = 0.8e-3;
+      s.specimen.porosity = 0.43;
+    }
+    s.flat_joint.enabled = true;
+    s.flat_joint.bonded_fraction = 0.8;
+    s.loading.mode = "uniaxial";
+    s.loading.max_axial_strain = dimension == 2 ? 0.01 : 0.004;  // 3D: rows, not failure, are checked
+    s.output.sample_interval = 100;
+    s.fabric.interval = 2;
+    RunOptions quiet;
+    quiet.quiet = true;
+    const RunSummary summary = run_scene(s, quiet);
+    const auto samples = testing::read_column(s.output.file, "/time_series/step");
+    const auto rows = testing::read_column(s.output.file, "/fabric/step");
+    // One row at the start of loading, one every second sample, one at the end when the last
+    // sample had none.
+    CHECK(rows.size() == 1 + samples.size() / 2 + samples.size() % 2);
+    const auto all = testing::read_column(s.output.file, "/fabric/all_count");
+    const auto bonded = testing::read_column(s.output.file, "/fabric/bonded_count");
+    const auto unbonded = testing::read_column(s.output.file, "/fabric/unbonded_count");
+    for (size_t k = 0; k < all.size(); ++k) CHECK(all[k] == bonded[k] + unbonded[k]);
+    const auto eigenvalue = testing::read_column(s.output.file, "/fabric/all_F1");
+    CHECK(eigenvalue.back() > 1.0 / dimension);  // the largest eigenvalue of a trace-1 tensor
+    CHECK(testing::read_column(s.output.file, "/fabric_rose/bin").size() ==
+          2 * static_cast<size_t>(dimension == 2 ? 36 : 36 * 9));
+    REQUIRE(summary.fabric.enabled);
+    CHECK(std::isfinite(summary.fabric.start.a[kAllContacts]));
+    CHECK(std::isfinite(summary.fabric.end.a[kAllContacts]));
+    if (dimension == 3) CHECK(std::isfinite(summary.fabric.end.b[kAllContacts]));
+    CHECK(summary.fabric.start.axial_strain == 0.0);
+    CHECK_THAT(format_summary(summary), Catch::Contains("fabric (start / peak / end"));
+    std::filesystem::remove(s.output.file);
+  }
 }
