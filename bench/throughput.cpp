@@ -3,16 +3,23 @@
 // second), on whatever backend Kokkos was built with. Prints a table and writes a JSON copy
 // (default bench_throughput.json; --json FILE).
 //   fjdem_bench_throughput [--json FILE] [--steps N] [--sizes N1,N2,...]
+// With --ae SCENE it instead measures the cost of acoustic emission: the scene is packed once,
+// then run to failure with acoustic_emission.enabled false and true, and the wall times compared.
+//   fjdem_bench_throughput --ae scenes/tests/small_bonded_2d.toml [--repeat N]
 #include <Kokkos_Core.hpp>
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <filesystem>
 #include <random>
 #include <sstream>
 #include <string>
 #include <vector>
 
+#include "core/laboratory.hpp"
+#include "core/scene.hpp"
 #include "core/simulation.hpp"
 #include "core/specimen.hpp"
 
@@ -77,6 +84,38 @@ Result measure(int target, long steps, bool bonded) {
   return {Dim, bonded, n, steps, seconds, sim.coordination(), joint_elements};
 }
 
+// Wall time of the scene's test with acoustic emission off and on (same packed specimen); the
+// best of `repeat` runs each, as the machine may be shared.
+int measure_acoustic_emission(const std::string& scene_path, int repeat) {
+  const std::string folder = std::filesystem::temp_directory_path().string();
+  const std::string specimen = folder + "/fjdem_bench_ae_specimen.h5";
+  const fjdem::Scene scene = fjdem::load_scene(scene_path);
+  fjdem::RunOptions options;
+  options.quiet = true;
+  options.pack_only = true;
+  options.output = specimen;
+  fjdem::run_scene(scene, options);
+  options.pack_only = false;
+  double seconds[2] = {1e300, 1e300};
+  long steps[2] = {0, 0}, events = 0;
+  for (int r = 0; r < repeat; ++r)
+    for (int ae = 0; ae < 2; ++ae) {
+      const fjdem::Scene one = fjdem::load_scene(
+          scene_path, {"specimen.load_from=\"" + specimen + "\"", std::string("acoustic_emission.enabled=") + (ae ? "true" : "false")});
+      options.output = folder + "/fjdem_bench_ae_" + std::to_string(ae) + ".h5";
+      const auto summary = fjdem::run_scene(one, options);
+      seconds[ae] = std::min(seconds[ae], summary.wall_seconds);
+      steps[ae] = summary.steps;
+      if (ae) events = summary.acoustic_emission.events;
+    }
+  std::printf("backend %s, %d thread(s); %s, best of %d\n", Kokkos::DefaultExecutionSpace::name(),
+              Kokkos::DefaultExecutionSpace().concurrency(), scene_path.c_str(), repeat);
+  std::printf("  without AE: %ld steps, %.3f s\n", steps[0], seconds[0]);
+  std::printf("  with AE:    %ld steps, %.3f s, %ld events\n", steps[1], seconds[1], events);
+  std::printf("  AE cost: %.3f x the run without it\n", seconds[1] / seconds[0]);
+  return steps[0] == steps[1] ? 0 : 1;  // AE must not change the run
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -87,9 +126,13 @@ int main(int argc, char** argv) {
   std::string json_path = "bench_throughput.json";
   long steps = 200;
   std::vector<int> sizes = {10000, 100000};
+  std::string ae_scene;
+  int repeat = 1;
   for (int a = 1; a < argc; ++a) {
     const std::string arg = argv[a];
-    if (arg == "--json" && a + 1 < argc) json_path = argv[++a];
+    if (arg == "--ae" && a + 1 < argc) ae_scene = argv[++a];
+    else if (arg == "--repeat" && a + 1 < argc) repeat = std::stoi(argv[++a]);
+    else if (arg == "--json" && a + 1 < argc) json_path = argv[++a];
     else if (arg == "--steps" && a + 1 < argc) steps = std::stol(argv[++a]);
     else if (arg == "--sizes" && a + 1 < argc) {
       sizes.clear();
@@ -97,6 +140,7 @@ int main(int argc, char** argv) {
       for (std::string item; std::getline(list, item, ',');) sizes.push_back(std::stoi(item));
     }
   }
+  if (!ae_scene.empty()) return measure_acoustic_emission(ae_scene, repeat);
   const std::string backend = Kokkos::DefaultExecutionSpace::name();
   const int threads = Kokkos::DefaultExecutionSpace().concurrency();
   std::vector<Result> results;

@@ -32,6 +32,12 @@ size_t first_reaching(const std::vector<CurvePoint>& c, size_t peak, double frac
 
 }  // namespace
 
+const std::vector<std::string>& damage_stage_names() {
+  static const std::vector<std::string> names = {"compaction", "elastic (early)", "elastic (middle)",
+                                                 "elastic (late)", "accelerated cracking", "post-peak failure"};
+  return names;
+}
+
 CurveAnalysis analyse_curve(const std::vector<CurvePoint>& c) {
   CurveAnalysis a;
   if (c.size() < 10) return a;
@@ -100,8 +106,7 @@ CurveAnalysis analyse_curve(const std::vector<CurvePoint>& c) {
   const size_t elastic_span = damage - compaction_end;
   const size_t bounds[7] = {0, compaction_end, compaction_end + elastic_span / 3,
                             compaction_end + 2 * elastic_span / 3, damage, peak, c.size() - 1};
-  const char* names[6] = {"compaction", "elastic (early)", "elastic (middle)", "elastic (late)",
-                          "accelerated cracking", "post-peak failure"};
+  const auto& names = damage_stage_names();
   for (int s = 0; s < 6; ++s) {
     DamageStage st;
     st.name = names[s];

@@ -38,6 +38,8 @@ struct CurveAnalysis {
 };
 
 CurveAnalysis analyse_curve(const std::vector<CurvePoint>& curve);
+// The names of the six stages, in order.
+const std::vector<std::string>& damage_stage_names();
 
 struct MohrCoulombFit {
   bool valid = false;

@@ -589,6 +589,7 @@ class LaboratoryTest {
     out_->overwrite_column("ae_events", "damage_stage", ae_->assign_stages(summary_.curve));
     const auto& params = scene_.acoustic_emission;
     summary_.acoustic_emission = analyse_catalogue(ae_->events(), params.magnitude_bin, params.window_events);
+    summary_.acoustic_emission.peak_held = sim_.ae_peak_events_held();
   }
 
   // Isotropic confinement: every wall servo-controlled to sigma3.

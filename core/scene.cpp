@@ -129,6 +129,16 @@ const Key kKeys[] = {
     {FJDEM_KEY(fabric.enabled)},
     {FJDEM_KEY(fabric.interval), at_least(1), "samples"},
     {FJDEM_KEY(fabric.rose_bins), closed(4, 360), "bins"},
+
+    {FJDEM_KEY(acoustic_emission.enabled)},
+    {FJDEM_KEY(acoustic_emission.merge_radius_factor), above(0)},
+    {FJDEM_KEY(acoustic_emission.duration), {}, "", "steps|s_wave"},
+    {FJDEM_KEY(acoustic_emission.duration_steps), at_least(1)},
+    {FJDEM_KEY(acoustic_emission.event_capacity), closed(1, 1 << 20)},
+    {FJDEM_KEY(acoustic_emission.tensile_threshold), closed(0, 100)},
+    {FJDEM_KEY(acoustic_emission.compressive_threshold), closed(-100, 0)},
+    {FJDEM_KEY(acoustic_emission.magnitude_bin), above(0)},
+    {FJDEM_KEY(acoustic_emission.window_events), at_least(10)},
 };
 
 #undef FJDEM_KEY
@@ -474,6 +484,10 @@ struct Reader {
     if (scene.flat_joint.rings * scene.flat_joint.sectors > 32)
       fail_pair(scene, "flat_joint.sectors", "rings x sectors must be at most 32 elements per joint",
                 "flat_joint.rings");
+
+    if (scene.acoustic_emission.enabled && !scene.flat_joint.enabled)
+      fail_pair(scene, "acoustic_emission.enabled", "needs flat joints: acoustic-emission sources are joint cracks",
+                "flat_joint.enabled");
 
     if (scene.loading.mode == "triaxial" && !(scene.loading.confining_stress > 0))
       fail_pair(scene, "loading.confining_stress", "must be > 0 (Pa) for a triaxial test",

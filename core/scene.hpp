@@ -92,6 +92,20 @@ struct FabricParams {
   int rose_bins = 36;   // 2D: bins over [0, pi); 3D: beta bins over [0, 2 pi), rose_bins / 4 theta bins
 };
 
+// Acoustic emission from the flat-joint cracks (docs/acoustic-emission.md): moment-tensor events,
+// nothing computed or allocated when not enabled.
+struct AcousticEmissionParams {
+  bool enabled = false;
+  double merge_radius_factor = 6.0;  // r_merge = factor x the larger radius of the crack's particles
+  std::string duration = "steps";    // steps | s_wave: the event window after its last crack
+  int duration_steps = 40;           // window in steps (duration = steps)
+  int event_capacity = 1024;         // events held on the device at once
+  double tensile_threshold = 30.0;   // R-value above which a source is tensile
+  double compressive_threshold = -30.0;  // R-value below which a source is compressive
+  double magnitude_bin = 0.1;        // Delta M of the magnitude histogram and the b-value
+  int window_events = 200;           // events (>= Mc) per window of the sliding b-value
+};
+
 struct Scene {
   std::string title;
   int dimension = 2;
@@ -105,6 +119,7 @@ struct Scene {
   LoadingParams loading;
   OutputParams output;
   FabricParams fabric;
+  AcousticEmissionParams acoustic_emission;
 
   std::string source_text;  // the scene file as given
   std::string source_name;  // its path

@@ -64,6 +64,10 @@ Simulation<Dim>::Simulation(Particles<Dim> particles, WallSet<Dim> walls, const 
   wall_block_sums_ = Kokkos::View<double***>("wall_block_sums", (n + kWallBlock - 1) / kWallBlock, kMaxWalls,
                                              WallColumn<Dim>::kCount);
   if (config_.flat_joints) cracks_ = CrackBuffer<Dim>(config_.crack_capacity);
+  if (config_.acoustic_emission) {
+    if (!config_.flat_joints) throw InputError("acoustic emission needs flat joints (its sources are joint cracks)");
+    ae_.emplace(config_.ae, config_.crack_capacity);
+  }
   neighbors_.build(particles_, contacts_);
   after_rebuild();
   update_time_step();
@@ -185,7 +189,14 @@ std::vector<Crack> Simulation<Dim>::drain_cracks() {
     return std::tie(a.step, a.first, a.second, a.element) < std::tie(b.step, b.first, b.second, b.element);
   });
   Kokkos::deep_copy(cracks_.count, 0);
+  if (ae_) ae_->crack_buffer_cleared();
   return out;
+}
+
+template <int Dim>
+std::vector<AeEventRecord> Simulation<Dim>::drain_ae_events(bool all) {
+  if (!ae_) return {};
+  return ae_->drain(all);
 }
 
 template <int Dim>
@@ -233,6 +244,7 @@ void Simulation<Dim>::evaluate_forces(double dt) {
                                                    config_.law, dt, step_ + (dt > 0.0 ? 1 : 0), time_ + dt);
     energy_.slip_and_viscous += lost.v[kSlipLoss];
     energy_.bond_breakage += lost.v[kBreakageLoss];
+    cracks_since_ae_ |= lost.v[kCracksFormed] > 0.0;
   } else {
     energy_.slip_and_viscous += compute_linear_contacts(particles_, contacts_, config_.law, dt);
   }
@@ -287,6 +299,11 @@ void Simulation<Dim>::step() {
     update_time_step();
   }
   evaluate_forces(dt);
+  if (ae_) {
+    // The cracks of this step are still in the buffer (drains happen between steps).
+    ae_->after_forces(particles_, contacts_, cracks_, cracks_since_ae_, step_ + 1, time_ + dt, dt);
+    cracks_since_ae_ = false;
+  }
   // Trapezoid rule over the step; the power is re-evaluated with the same wall velocity.
   for (int w = 0; w < walls_.count; ++w) energy_.wall_work += 0.5 * (power_before[w] + wall_loads_[w].power) * dt;
 

@@ -2,9 +2,13 @@
 #pragma once
 #include <array>
 #include <cstdint>
+#include <memory>
+#include <optional>
+#include <string>
 #include <vector>
 
 #include "contacts.hpp"
+#include "kernels/acoustic_emission.hpp"
 #include "kernels/flat_joint.hpp"
 #include "kernels/linear_contact.hpp"
 #include "kernels/neighbor_search.hpp"
@@ -25,6 +29,8 @@ struct SimulationConfig {
   bool flat_joints = false;        // joints where installed (install_flat_joints), linear elsewhere
   FlatJointLaw joint_law;
   int crack_capacity = 1 << 16;   // crack records between two drains
+  bool acoustic_emission = false;  // moment-tensor events from the cracks (needs flat_joints)
+  AeParams ae;
   // Particles outside this box (m) have escaped; the run stops. Zero size = no check.
   std::array<double, 3> bounds_lo{0.0, 0.0, 0.0}, bounds_hi{0.0, 0.0, 0.0};
 };
@@ -118,6 +124,12 @@ class Simulation {
   JointCounts joint_counts() const;
   // The cracks since the last drain, sorted by step, then particles and element (deterministic).
   std::vector<Crack> drain_cracks();
+  bool has_acoustic_emission() const { return ae_.has_value(); }
+  // Acoustic-emission events whose window has closed (with `all`, every open one too), in
+  // creation order. Empty without acoustic emission.
+  std::vector<AeEventRecord> drain_ae_events(bool all = false);
+  // The most acoustic-emission events held on the device at once so far (0 without AE).
+  int ae_peak_events_held() const { return ae_ ? ae_->peak_held() : 0; }
 
   // Recomputes the critical time step (after radii or stiffness change) and dt when automatic.
   void update_time_step();
@@ -136,6 +148,8 @@ class Simulation {
   std::vector<WallLoad<Dim>> wall_loads_;
   FlatJointStore<Dim> joints_;
   CrackBuffer<Dim> cracks_;
+  std::optional<AcousticEmission<Dim>> ae_;  // only when config_.acoustic_emission
+  bool cracks_since_ae_ = false;              // elements broke since the last AE update
   EnergyBalance energy_;
   double dt_ = 0, critical_dt_ = 0, time_ = 0;
   long step_ = 0;

@@ -113,9 +113,10 @@ struct CrackBuffer {
 };
 
 // Energy lost in one force evaluation: v[0] slip (friction and dashpots), v[1] elastic energy
-// released by broken elements, J.
-using DissipationSums = compat::SumArray<2>;
-constexpr int kSlipLoss = 0, kBreakageLoss = 1;
+// released by broken elements, J; v[2] the number of elements broken (so that the host knows
+// without reading the crack buffer whether acoustic emission has work).
+using DissipationSums = compat::SumArray<3>;
+constexpr int kSlipLoss = 0, kBreakageLoss = 1, kCracksFormed = 2;
 
 // The joint frame: 2D t = z x n; 3D t1 advanced by the mean spin and re-orthogonalised to n.
 template <int Dim>
@@ -167,6 +168,7 @@ KOKKOS_INLINE_FUNCTION JointStep<Dim> flat_joint_step(const FlatJointLaw& law, c
       if (elem.state(e) == kBonded) {
         elem.state(e) = kUnbonded;
         elem.on_crack(e, kTensionCrack, g.point);
+        out.lost.v[kCracksFormed] += 1.0;
       }
       elem.normal(e) = 0.0;
       for (int k = 0; k < Dim - 1; ++k) elem.shear(e, k) = 0.0;
@@ -230,6 +232,7 @@ KOKKOS_INLINE_FUNCTION JointStep<Dim> flat_joint_step(const FlatJointLaw& law, c
         elem.state(e) = kUnbonded;
         const double after = 0.5 * fn * fn / (kn * area) + 0.5 * (fs[0] * fs[0] + fs[1] * fs[1]) / (ks * area);
         out.lost.v[kBreakageLoss] += before - after;
+        out.lost.v[kCracksFormed] += 1.0;
         elem.on_crack(e, crack, g.point + re);
       }
     } else {

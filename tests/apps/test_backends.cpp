@@ -35,4 +35,27 @@ TEST_CASE("Serial and OpenMP give the same crack sequence on a small bonded spec
         read_column(threaded_out, "/time_series/deviator_stress"));
 }
 
+TEST_CASE("Serial and OpenMP give the same acoustic-emission catalogue on a small bonded specimen", "[backends][ae]") {
+  const std::string scene = std::string(FJDEM_SOURCE_DIR) + "/scenes/tests/small_bonded_2d.toml --set acoustic_emission.enabled=true";
+  const auto serial_out = fjdem::testing::scratch("serial_ae.h5").string();
+  const auto threaded_out = fjdem::testing::scratch("threaded_ae.h5").string();
+  REQUIRE(run_command(std::string(FJDEM_SERIAL_REFERENCE) + " run " + scene + " --quiet -o " + serial_out).code == 0);
+  REQUIRE(run_command(std::string(FJDEM_BINARY) + " run " + scene + " --quiet -o " + threaded_out).code == 0);
+
+  const auto m0_a = read_column(serial_out, "/ae_events/m0"), m0_b = read_column(threaded_out, "/ae_events/m0");
+  REQUIRE(m0_a.size() > 20);  // the specimen failed with many events
+  REQUIRE(m0_a.size() == m0_b.size());
+  // The trajectories are the same to the bit (above), events merge the step's cracks in sorted
+  // order and the tensors are summed in a fixed order: M0 agrees to round-off at worst (1e-9).
+  for (size_t k = 0; k < m0_a.size(); ++k) {
+    INFO("event " << k);
+    CHECK(m0_b[k] == Approx(m0_a[k]).epsilon(1e-9));
+  }
+  for (const char* column : {"id", "first_step", "peak_step", "tension_cracks", "shear_cracks", "source_type", "damage_stage"}) {
+    INFO("column " << column);
+    CHECK(read_column(serial_out, std::string("/ae_events/") + column) ==
+          read_column(threaded_out, std::string("/ae_events/") + column));
+  }
+}
+
 #endif

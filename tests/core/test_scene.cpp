@@ -257,7 +257,7 @@ mode = "uniaxial"
     INFO(key);
     CHECK(n == 1);
   }
-  CHECK(resolved.size() == 55 + 3);  // every key of scene.hpp (+ 3 of [fabric])
+  CHECK(resolved.size() == 55 + 3 + 9);  // every key of scene.hpp (+ 3 of [fabric], 9 of [acoustic_emission])
   for (const char* key : {"title", "dimension", "seed", "specimen.shape", "specimen.load_from",
                           "material.radius_multiplier", "damping.viscous", "time.gravity",
                           "walls.lateral_friction", "loading.quasi_static_limit",
