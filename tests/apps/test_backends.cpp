@@ -3,6 +3,7 @@
 // (FJDEM_SERIAL_REFERENCE, set by scripts/setup.sh).
 #include <catch2/catch.hpp>
 
+#include <cstring>
 #include <string>
 #include <vector>
 
@@ -13,8 +14,9 @@
 using fjdem::testing::read_column;
 using fjdem::testing::run_command;
 
-TEST_CASE("Serial and OpenMP give the same crack sequence on a small bonded specimen", "[backends][flat-joint]") {
-  const std::string scene = std::string(FJDEM_SOURCE_DIR) + "/scenes/tests/small_bonded_2d.toml";
+TEST_CASE("Serial and OpenMP give the same crack sequence on a small bonded specimen", "[backends][flat-joint][fabric]") {
+  // With fabric on, which only reads the state: its rows are compared too.
+  const std::string scene = std::string(FJDEM_SOURCE_DIR) + "/scenes/tests/small_bonded_2d.toml --set fabric.enabled=true";
   const auto serial_out = fjdem::testing::scratch("serial.h5").string();
   const auto threaded_out = fjdem::testing::scratch("threaded.h5").string();
   REQUIRE(run_command(std::string(FJDEM_SERIAL_REFERENCE) + " run " + scene + " --quiet -o " + serial_out).code == 0);
@@ -33,6 +35,17 @@ TEST_CASE("Serial and OpenMP give the same crack sequence on a small bonded spec
   }
   CHECK(read_column(serial_out, "/time_series/deviator_stress") ==
         read_column(threaded_out, "/time_series/deviator_stress"));
+  // Fabric sums run in fixed blocks of contacts (kernels/fabric.hpp): the same to the bit (compared
+  // as bits, since undefined entries are NaN).
+  for (const char* column : {"fabric/all_count", "fabric/bonded_count", "fabric/all_a", "fabric/bonded_a",
+                             "fabric/unbonded_a", "fabric/all_F1", "fabric/all_a_n", "fabric/all_a_t",
+                             "fabric_rose/all_count", "fabric_rose/all_mean_fn"}) {
+    INFO("column " << column);
+    const auto a = read_column(serial_out, std::string("/") + column);
+    const auto b = read_column(threaded_out, std::string("/") + column);
+    REQUIRE(a.size() == b.size());
+    CHECK(std::memcmp(a.data(), b.data(), a.size() * sizeof(double)) == 0);
+  }
 }
 
 TEST_CASE("Serial and OpenMP give the same acoustic-emission catalogue on a small bonded specimen", "[backends][ae]") {
