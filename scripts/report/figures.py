@@ -204,7 +204,7 @@ def b_value_trend(run, path):
     ax.set_xlim(100 * ts["axial_strain"].min(), 100 * ts["axial_strain"].max())
     h1, l1 = ax.get_legend_handles_labels()
     h2, l2 = right.get_legend_handles_labels()
-    ax.legend(h1 + h2, l1 + l2, loc="lower left", framealpha=0.9)
+    ax.legend(h1 + h2, l1 + l2, loc="upper left", framealpha=0.9)  # b starts late, the stress low
     ax.set_zorder(right.get_zorder() + 1)
     ax.patch.set_visible(False)
     ax.set_title("b-value through the test", pad=14)
@@ -437,3 +437,67 @@ def damage_map(run, path, frame):
         right.legend(loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=1, frameon=False, fontsize=7.5, markerscale=3)
     _save(fig, path)
     return "Damage of each particle at the last frame, and where the micro-cracks and AE events formed."
+
+
+def _last_rows(path, group, fields):
+    """The last frame of a frame-rows group (docs/output.md, /joint_frames) as arrays, or None."""
+    import h5py
+    try:
+        f = h5py.File(path, "r")
+    except OSError:
+        f = h5py.File(path, "r", swmr=True)
+    with f:
+        if group not in f:
+            return None
+        g = f[group]
+        count = g["count"][:]
+        k = len(count) - 1
+        while k >= 0 and count[k] < 0:
+            k -= 1
+        if k < 0 or count[k] == 0:
+            return None
+        rows = slice(int(g["offset"][k]), int(g["offset"][k] + count[k]))
+        return {name: g[name][rows] for name in fields}
+
+
+def dic(run, path):
+    """Virtual DIC (coupling/dic.hpp): the spread S of the strain scalar through the test and the
+    surface displacement at the last DIC frame."""
+    table = run.table("dic")
+    if table is None:
+        raise Skip("no /dic (virtual DIC off: dic.enabled)")
+    stages = run.stages()
+    fig, (left, right) = plt.subplots(1, 2, figsize=(8.4, 4.4), gridspec_kw={"width_ratios": [1.4, 1]})
+    fig.subplots_adjust(left=0.08, right=0.9, top=0.88, bottom=0.26 if stages else 0.12, wspace=0.3)
+    shade_stages(left, stages)
+    use = np.isfinite(table["axial_strain"])
+    x = 100 * table["axial_strain"][use]
+    scalar = run.parameter("dic.scalar", "")
+    line, = left.plot(x, table["deviation"][use], color="black", lw=1.3, label="S of the %s strain" % scalar)
+    left.set_xlabel("axial strain [%]")
+    left.set_ylabel("S: standard deviation of the surface strain [-]")
+    left.set_title("DIC strain spread through the test", pad=14)
+    left.legend(handles=[line], loc="upper left", framealpha=0.9)
+    frame = _last_rows(run.path, "dic_frames", ["x", "u_horizontal"])
+    if frame is None:
+        right.text(0.5, 0.5, "no DIC frame", ha="center", va="center", transform=right.transAxes)
+        right.set_axis_off()
+    else:
+        points, u = frame["x"], frame["u_horizontal"]
+        axial = points[:, run.dimension - 1]
+        if run.dimension == 3:
+            centre = points[:, :2].mean(axis=0)
+            across = np.degrees(np.arctan2(points[:, 1] - centre[1], points[:, 0] - centre[0]))
+            right.set_xlabel("angle around the axis [deg]")
+        else:
+            across = 1e3 * points[:, 0]
+            right.set_xlabel("x [mm]")
+        dots = right.scatter(across, 1e3 * axial, c=1e6 * u, s=18, cmap="coolwarm", edgecolors="none")
+        bar = fig.colorbar(dots, ax=right)
+        bar.set_label("horizontal displacement [$\\mu$m]")
+        right.set_ylabel("axial position [mm]")
+        right.set_title("surface displacement, last DIC frame", pad=14)
+    stage_legend(fig, stages)
+    _save(fig, path)
+    return "Spread S of the virtual-DIC surface strain through the test, and the horizontal surface " \
+        "displacement at the last DIC frame."

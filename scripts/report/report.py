@@ -4,7 +4,7 @@
     /usr/bin/python3 scripts/report/report.py RUN.h5 [--output RUN_report]
 
 Needs Debian's python3-h5py and python3-matplotlib (scripts/setup.sh installs them). Figures whose
-data the run lacks (no acoustic emission, no fabric, no membrane) are skipped, each with a line
+data the run lacks (no acoustic emission, no fabric, no virtual DIC) are skipped, each with a line
 in the summary saying why. Exit status 0 when the summary was written, 2 on bad input.
 """
 import argparse
@@ -16,6 +16,7 @@ import sys
 import h5py
 import numpy as np
 
+sys.dont_write_bytecode = True  # no __pycache__ in the source tree
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import figures  # noqa: E402
 import seismology  # noqa: E402
@@ -30,6 +31,7 @@ FIGURES = [
     ("r_values.png", "R-values and source types", figures.r_values),
     ("roses.png", "Rose diagrams", figures.roses),
     ("fabric.png", "Fabric anisotropy", figures.fabric),
+    ("dic.png", "Virtual DIC", figures.dic),
 ]
 
 
@@ -133,13 +135,17 @@ def main():
             else:
                 caption = draw(run, path)
             drawn.append((name, title, caption))
-        except figures.Skip as reason:
-            skipped.append("%s: %s" % (title, reason))
+        except (figures.Skip, KeyError, IndexError, ValueError) as reason:
+            # A missing column (KeyError) means a layout this script does not know: say so, go on.
+            why = reason if isinstance(reason, figures.Skip) else "unexpected data layout (%s: %s)" % (
+                type(reason).__name__, reason)
+            skipped.append("%s: %s" % (title, why))
             if os.path.exists(path):
                 os.remove(path)  # no stale figure of an earlier report
-    skipped.append("DIC strain variance and displacement map: this run has no membrane or virtual DIC data "
-                   "(not built yet)")
 
+    if run.curve_analysis() is None:
+        skipped.insert(0, "Results and damage stages: the file has no /curve_analysis (the run %s before the end of "
+                          "loading, or had no loading stage)" % ("was stopped" if not run.closed else "ended"))
     title = run.meta.get("title", "") or os.path.basename(args.run)
     meta = "%s, fjdem %s, %dD, %s (%s threads), %s" % (
         os.path.basename(args.run), run.meta.get("version", "?"), run.dimension, run.meta.get("backend", "?"),

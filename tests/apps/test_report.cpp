@@ -107,6 +107,6 @@ TEST_CASE("fjdem report draws the figures and the summary of a run", "[report]")
   for (const auto& line : summary) text += line + "\n";
   CHECK(text.find("## Damage stages") != std::string::npos);
   CHECK(text.find("accelerated cracking") != std::string::npos);
-  CHECK(text.find("DIC strain variance") != std::string::npos);  // skipped, with its reason
+  CHECK(text.find("Virtual DIC: no /dic") != std::string::npos);  // skipped, with its reason
   CHECK(fs::exists(folder / "index.html"));
 }
