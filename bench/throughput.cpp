@@ -3,6 +3,10 @@
 // second), on whatever backend Kokkos was built with. Prints a table and writes a JSON copy
 // (default bench_throughput.json; --json FILE).
 //   fjdem_bench_throughput [--json FILE] [--steps N] [--sizes N1,N2,...]
+//       [--dims 2,3] [--contacts linear,bonded] [--phase-steps K] [--stream-mib M]
+// --phase-steps K: K more steps with every kernel fenced and timed, split by phase (time loop
+// phases, bench/phase_timer.hpp). --stream-mib M: the STREAM-copy bandwidth (arrays of M MiB) and,
+// for bonded runs, the bytes the flat-joint kernel moves per joint-element step against it.
 // With --ae SCENE it instead measures the cost of acoustic emission: the scene is packed once,
 // then run to failure with acoustic_emission.enabled false and true, and the wall times compared.
 //   fjdem_bench_throughput --ae scenes/tests/small_bonded_2d.toml [--repeat N]
@@ -13,11 +17,14 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <map>
 #include <random>
 #include <sstream>
 #include <string>
 #include <vector>
 
+#include "bench/bandwidth.hpp"
+#include "bench/phase_timer.hpp"
 #include "core/laboratory.hpp"
 #include "core/scene.hpp"
 #include "core/simulation.hpp"
@@ -33,12 +40,30 @@ struct Result {
   double seconds;
   double contacts_per_particle;
   long joint_elements;
+  double joint_kernel_bytes = 0.0;  // per step, the least the flat-joint kernel moves
+  long phase_steps = 0;             // steps timed by phase
+  std::map<std::string, double> phase_seconds;
+  double joint_kernel_seconds = 0.0;  // of the phase steps, in the flat-joint kernel
 };
+
+// Bytes the flat-joint kernel must move per step at the least, every array touched once: per
+// element its state (read), gap and shear force (read, write), normal force (write); per contact
+// its pair and joint flag (read), frame (3D, read, write), shear history and six result arrays
+// (write); per particle x, v, omega, radius, mass (read).
+template <int Dim>
+double joint_kernel_bytes(const fjdem::Simulation<Dim>& sim) {
+  constexpr int spin = fjdem::kSpinDim<Dim>;
+  const double elements = static_cast<double>(sim.joints().state.extent(1));
+  const double per_element = 4 + 2 * 8 + 8 + 2 * 8 * (Dim - 1);
+  const double per_contact = 3 * 4 + (Dim == 3 ? 2 * 3 * 8 : 0) + 2 * Dim * 8 + 2 * spin * 8 + 2 * 8 + 4;
+  const double per_particle = (2 * Dim + spin + 2) * 8;
+  return sim.contacts().count * (per_contact + elements * per_element) + sim.particles().count * per_particle;
+}
 
 // A simple-cubic lattice of touching particles with 2% radius spread and random velocities:
 // every particle has 2 x Dim touching neighbours.
 template <int Dim>
-Result measure(int target, long steps, bool bonded) {
+Result measure(int target, long steps, bool bonded, long phase_steps) {
   const int side = static_cast<int>(std::ceil(std::pow(target, 1.0 / Dim)));
   int n = 1;
   for (int k = 0; k < Dim; ++k) n *= side;
@@ -81,7 +106,25 @@ Result measure(int target, long steps, bool bonded) {
   sim.run(steps);
   fjdem::compat::fence("bench");
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  return {Dim, bonded, n, steps, seconds, sim.coordination(), joint_elements};
+  Result result{Dim, bonded, n, steps, seconds, sim.coordination(), joint_elements};
+  if (bonded) result.joint_kernel_bytes = joint_kernel_bytes(sim);
+  if (phase_steps > 0) {
+    fjdem::bench::PhaseTimer timer;
+    timer.start();
+    sim.run(phase_steps);
+    timer.stop();
+    result.phase_steps = phase_steps;
+    result.phase_seconds = timer.phases();
+    result.joint_kernel_seconds = timer.seconds_of("flat_joint_contacts");
+  }
+  return result;
+}
+
+std::vector<std::string> split_list(const std::string& text) {
+  std::vector<std::string> items;
+  std::stringstream list(text);
+  for (std::string item; std::getline(list, item, ',');) items.push_back(item);
+  return items;
 }
 
 // Wall time of the scene's test with acoustic emission off and on (same packed specimen); the
@@ -128,12 +171,24 @@ int main(int argc, char** argv) {
   std::vector<int> sizes = {10000, 100000};
   std::string ae_scene;
   int repeat = 1;
+  std::vector<int> dims = {2, 3};
+  std::vector<bool> kinds = {false, true};  // bonded?
+  long phase_steps = 0, stream_mib = 0;
   for (int a = 1; a < argc; ++a) {
     const std::string arg = argv[a];
     if (arg == "--ae" && a + 1 < argc) ae_scene = argv[++a];
     else if (arg == "--repeat" && a + 1 < argc) repeat = std::stoi(argv[++a]);
     else if (arg == "--json" && a + 1 < argc) json_path = argv[++a];
     else if (arg == "--steps" && a + 1 < argc) steps = std::stol(argv[++a]);
+    else if (arg == "--phase-steps" && a + 1 < argc) phase_steps = std::stol(argv[++a]);
+    else if (arg == "--stream-mib" && a + 1 < argc) stream_mib = std::stol(argv[++a]);
+    else if (arg == "--dims" && a + 1 < argc) {
+      dims.clear();
+      for (const auto& d : split_list(argv[++a])) dims.push_back(std::stoi(d));
+    } else if (arg == "--contacts" && a + 1 < argc) {
+      kinds.clear();
+      for (const auto& kind : split_list(argv[++a])) kinds.push_back(kind == "bonded");
+    }
     else if (arg == "--sizes" && a + 1 < argc) {
       sizes.clear();
       std::stringstream list(argv[++a]);
@@ -144,11 +199,13 @@ int main(int argc, char** argv) {
   const std::string backend = Kokkos::DefaultExecutionSpace::name();
   const int threads = Kokkos::DefaultExecutionSpace().concurrency();
   std::vector<Result> results;
-  for (bool bonded : {false, true})
-    for (int size : sizes) {
-      results.push_back(measure<2>(size, steps, bonded));
-      results.push_back(measure<3>(size, steps, bonded));
-    }
+  for (bool bonded : kinds)
+    for (int size : sizes)
+      for (int dim : dims)
+        results.push_back(dim == 2 ? measure<2>(size, steps, bonded, phase_steps)
+                                   : measure<3>(size, steps, bonded, phase_steps));
+  // Measured after the runs, so that a failed allocation of the big runs is not its fault.
+  const double stream = stream_mib > 0 ? fjdem::bench::copy_bandwidth(static_cast<std::size_t>(stream_mib) << 20) : 0.0;
   std::printf("backend %s, %d thread(s), %ld steps each\n", backend.c_str(), threads, steps);
   std::printf("%4s %8s %9s %7s %9s %16s %20s\n", "dim", "contacts", "particles", "coord", "seconds", "particle-steps/s",
               "joint-element-steps/s");
@@ -167,7 +224,45 @@ int main(int argc, char** argv) {
                    k ? "," : "", r.dimension, r.bonded ? "true" : "false", r.particles, r.steps, r.seconds, rate,
                    element_rate);
   }
+  if (stream > 0.0) std::printf("memory bandwidth, STREAM copy of %ld MiB arrays: %.1f GB/s\n", stream_mib, stream / 1e9);
+  for (const auto& r : results) {
+    if (!r.bonded || (stream <= 0.0 && r.phase_steps == 0)) continue;
+    const double step_seconds = r.seconds / r.steps;
+    std::printf("%dD bonded, %d particles, %ld joint elements:\n", r.dimension, r.particles, r.joint_elements);
+    std::printf("  flat-joint kernel moves >= %.1f bytes per joint-element step", r.joint_kernel_bytes / r.joint_elements);
+    if (r.phase_steps > 0 && r.joint_kernel_seconds > 0.0) {
+      const double achieved = r.joint_kernel_bytes * r.phase_steps / r.joint_kernel_seconds;
+      std::printf(", at %.1f GB/s", achieved / 1e9);
+      if (stream > 0.0) std::printf(" = %.0f %% of STREAM", 100.0 * achieved / stream);
+    }
+    std::printf("\n");
+    if (stream > 0.0)
+      std::printf("  whole step: %.1f bytes per joint-element step at STREAM bandwidth (its time x bandwidth)\n",
+                  step_seconds * stream / r.joint_elements);
+    if (r.phase_steps > 0) {
+      std::printf("  time by phase over %ld fenced steps, ms per step:", r.phase_steps);
+      for (const auto& [phase, seconds] : r.phase_seconds)
+        std::printf(" %s %.3f;", phase.c_str(), 1e3 * seconds / r.phase_steps);
+      std::printf("\n");
+    }
+  }
   if (json) {
+    std::fprintf(json, "\n], \"stream_copy_bytes_per_second\": %.6g, \"details\": [", stream);
+    bool first = true;
+    for (const auto& r : results) {
+      if (!r.bonded && r.phase_steps == 0) continue;
+      std::fprintf(json, "%s\n  {\"dimension\": %d, \"bonded\": %s, \"particles\": %d, \"joint_kernel_bytes_per_step\": %.6g, "
+                   "\"joint_kernel_seconds\": %.6g, \"phase_steps\": %ld, \"phase_seconds\": {",
+                   first ? "" : ",", r.dimension, r.bonded ? "true" : "false", r.particles, r.joint_kernel_bytes,
+                   r.joint_kernel_seconds, r.phase_steps);
+      bool first_phase = true;
+      for (const auto& [phase, seconds] : r.phase_seconds) {
+        std::fprintf(json, "%s\"%s\": %.6g", first_phase ? "" : ", ", phase.c_str(), seconds);
+        first_phase = false;
+      }
+      std::fprintf(json, "}}");
+      first = false;
+    }
     std::fprintf(json, "\n]}\n");
     std::fclose(json);
     std::printf("JSON: %s\n", json_path.c_str());

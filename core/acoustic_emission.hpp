@@ -8,6 +8,7 @@
 #include <map>
 #include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "analysis.hpp"
@@ -58,6 +59,12 @@ class StrainHistory {
   // NaN before the first sample; the last value after the last one.
   double at(long step) const;
   bool empty() const { return steps_.empty(); }
+  const std::vector<long>& steps() const { return steps_; }
+  const std::vector<double>& strains() const { return strains_; }
+  void assign(std::vector<long> steps, std::vector<double> strains) {
+    steps_ = std::move(steps);
+    strains_ = std::move(strains);
+  }
 
  private:
   std::vector<long> steps_;
@@ -79,6 +86,19 @@ class AeCatalogue {
   // The stage of every event so far; returns the damage_stage column.
   std::vector<double> assign_stages(const CurveAnalysis& curve);
   const std::vector<AeEvent>& events() const { return events_; }
+
+  // Checkpoints (core/checkpoint.hpp): the events so far and the strain samples.
+  template <class Writer>
+  void save_checkpoint(Writer& w) const {
+    w.records("events", events_);
+    w.vector("strain_steps", strain_.steps());
+    w.vector("strain_values", strain_.strains());
+  }
+  template <class Reader>
+  void load_checkpoint(Reader& r) {
+    events_ = r.template records<AeEvent>("events");
+    strain_.assign(r.template vector<long>("strain_steps"), r.template vector<double>("strain_values"));
+  }
 
  private:
   AeClassification classification_;

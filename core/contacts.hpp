@@ -42,6 +42,18 @@ struct ContactStore {
 
 namespace fjdem {
 
+// Row `from_row` of `from` into row `to_row` of `to`, for rank-1 and rank-2 Views. A function
+// rather than an if constexpr in the kernel: nvcc does not let a device lambda capture a variable
+// first inside if constexpr.
+template <class View>
+KOKKOS_INLINE_FUNCTION void copy_row(const View& to, int to_row, const View& from, int from_row) {
+  if constexpr (static_cast<int>(View::rank) == 1) {
+    to(to_row) = from(from_row);
+  } else {
+    for (int k = 0; k < static_cast<int>(to.extent(1)); ++k) to(to_row, k) = from(from_row, k);
+  }
+}
+
 // A per-contact array carried across a rebuild: row c of the result is row previous(c) of `old`
 // (zero for new contacts). Works for rank-1 and rank-2 Views.
 template <class View>
@@ -56,12 +68,7 @@ View remap_rows(const View& old, const Kokkos::View<int*>& previous, const char*
   if (old.extent(0) == 0) return fresh;
   Kokkos::parallel_for(label, count, KOKKOS_LAMBDA(int c) {
     const int p = previous(c);
-    if (p < 0) return;
-    if constexpr (static_cast<int>(View::rank) == 1) {
-      fresh(c) = old(p);
-    } else {
-      for (int k = 0; k < static_cast<int>(fresh.extent(1)); ++k) fresh(c, k) = old(p, k);
-    }
+    if (p >= 0) copy_row(fresh, c, old, p);
   });
   return fresh;
 }

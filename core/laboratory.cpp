@@ -155,6 +155,7 @@ struct CheckpointSchedule {
   double interval_seconds = 0;
   std::vector<std::string> unsaved;  // parts a checkpoint cannot hold: then none is written
   long last_step = -1;               // step of the last checkpoint written or restarted from
+  std::string last_path;             // and its file
   Clock::time_point last_time = Clock::now();
 
   bool due(long step) const {
@@ -294,6 +295,7 @@ class LaboratoryTest {
     }
     w.commit();
     checkpoints_.last_step = sim_.step_count();
+    checkpoints_.last_path = checkpoints_.path;
     checkpoints_.last_time = std::chrono::steady_clock::now();
     last_checkpoint_bytes_ = w.bytes();
     last_checkpoint_seconds_ = std::chrono::duration<double>(checkpoints_.last_time - begin).count();
@@ -307,6 +309,7 @@ class LaboratoryTest {
     auto g = r.group("laboratory");
     load_state(r);
     checkpoints_.last_step = sim_.step_count();
+    checkpoints_.last_path = r.path();
   }
 
   std::uint64_t last_checkpoint_bytes() const { return last_checkpoint_bytes_; }
@@ -408,7 +411,10 @@ class LaboratoryTest {
                           " stage, its step " + std::to_string(stage_steps_) + "); the output \"" + out_->path() +
                           "\" holds everything up to here; ";
     if (can_save) {
-      message += "checkpoint \"" + checkpoints_.path + "\"; go on with: fjdem run " + checkpoints_.scene_path +
+      char size[96];
+      std::snprintf(size, sizeof size, " (%.3g MB, written in %.3g s)", last_checkpoint_bytes_ / 1e6,
+                    last_checkpoint_seconds_);
+      message += "checkpoint \"" + checkpoints_.path + "\"" + size + "; go on with: fjdem run " + checkpoints_.scene_path +
                  " --restart " + checkpoints_.path + (scene_.overrides.empty() ? "" : " and the same --set overrides");
     } else {
       message += "no checkpoint: a checkpoint cannot hold the state of " + checkpoints_.unsaved.front() + " yet";
@@ -420,7 +426,7 @@ class LaboratoryTest {
   std::string files_after_fault() const {
     std::string text = "; the output \"" + (out_ ? out_->path() : std::string()) + "\" holds the run up to its last flush";
     if (checkpoints_.last_step >= 0)
-      text += "; the last checkpoint, \"" + checkpoints_.path + "\", is of step " + std::to_string(checkpoints_.last_step);
+      text += "; the last checkpoint, \"" + checkpoints_.last_path + "\", is of step " + std::to_string(checkpoints_.last_step);
     return text;
   }
 
@@ -681,7 +687,10 @@ class LaboratoryTest {
         sigma1_at_peak = m.axial_stress;
       }
       summary_.final_axial_strain = axial_strain_;
-      if (peak > 0.0 && deviator < ld.stop_fraction * peak && axial_strain_ > 1.05 * strain_at_peak) {
+      // A bonded specimen first seats on the platens (the load can drop as contacts rearrange,
+      // more so a Brazilian disc or a soft gapped network): a drop counts once it has cracked.
+      const bool failing = !scene_.flat_joint.enabled || cracks > 0;
+      if (failing && peak > 0.0 && deviator < ld.stop_fraction * peak && axial_strain_ > 1.05 * strain_at_peak) {
         summary_.stop_reason = "post-peak stress below loading.stop_fraction of the peak";
         break;
       }
@@ -892,6 +901,7 @@ RunSummary run_dimension(const Scene& scene, const RunOptions& options) {
   XdmfRecorder xdmf(out, Dim, specimen.count(), frame_fields<Dim>(), scene.flat_joint.enabled);
   if (restart) {
     test.load_checkpoint(*restart_point.reader);
+    xdmf.resume(out);  // the frames written before the checkpoint
     summary.restarted_from_step = restart_point.step;
   }
   test.run(!options.pack_only && scene.loading.mode != "none", out, xdmf);

@@ -760,6 +760,24 @@ std::vector<std::string> OutputFile::columns(const std::string& table) const {
   return it == impl_->tables.end() ? std::vector<std::string>{} : it->second.column_names;
 }
 
+std::vector<double> OutputFile::written(const std::string& dataset) const {
+  Impl& m = *impl_;
+  m.require_open("read " + dataset);
+  std::vector<double> values;
+  m.for_each_series([&](Series& series) {
+    if (series.name != dataset || !series.record.empty() || series.size == 0) return;
+    values.resize(series.size);
+    const hsize_t start = 0, count = series.size;
+    Hid file_space(m.check(H5Dget_space(series.dataset.get()), "read " + dataset), H5Sclose);
+    m.check(H5Sselect_hyperslab(file_space.get(), H5S_SELECT_SET, &start, nullptr, &count, nullptr), "read " + dataset);
+    Hid memory_space(m.check(H5Screate_simple(1, &count, nullptr), "read " + dataset), H5Sclose);
+    m.check(H5Dread(series.dataset.get(), H5T_NATIVE_DOUBLE, memory_space.get(), file_space.get(), H5P_DEFAULT,
+                    values.data()),
+            "read " + dataset);
+  });
+  return values;
+}
+
 void OutputFile::append_frame(std::int64_t step, double time,
                               const std::vector<std::vector<double>>& data) {
   Impl& m = *impl_;

@@ -112,6 +112,10 @@ class OutputFile {
   std::uint64_t rows(const std::string& table) const;
   // The column names of a table; empty for a table that is not defined.
   std::vector<std::string> columns(const std::string& table) const;
+  // The entries written so far of a 1D appendable dataset (a table column, /frames/step,
+  // /joint_frames/count...), as doubles; empty when there is no such dataset. For a restart that
+  // must know what the file already holds (core/xdmf.cpp).
+  std::vector<double> written(const std::string& dataset) const;
 
  private:
   struct Impl;

@@ -3,6 +3,7 @@
 #include <cmath>
 #include <random>
 
+#include "checkpoint.hpp"
 #include "errors.hpp"
 #include "specimen.hpp"
 
@@ -18,6 +19,17 @@ double container_volume(const Scene& s) {
   if (s.dimension == 2) return sp.width * sp.height;  // unit thickness
   if (sp.shape == "cylinder") return kPi * 0.25 * sp.width * sp.width * sp.height;
   return sp.width * sp.depth * sp.height;
+}
+
+// SIGINT or SIGTERM while packing (core/checkpoint.hpp): packing is not checkpointed, and no
+// file has been written yet.
+void stop_if_asked(const char* stage, int step) {
+  const int signal_number = stop_signal();
+  if (signal_number == 0) return;
+  throw Interrupted(std::string("stopped by ") + (signal_number == SIGINT ? "SIGINT" : "SIGTERM") +
+                        " while packing (" + stage + ", step " + std::to_string(step) +
+                        "): packing is not checkpointed, and no file was written yet",
+                    signal_number);
 }
 
 double ball_volume(int dimension, double r) { return dimension == 2 ? particle_volume<2>(r) : particle_volume<3>(r); }
@@ -98,6 +110,7 @@ SpecimenData pack_specimen(const Scene& scene, Progress& progress) {
 
   progress.begin("pack: growing radii", sp.expansion_steps);
   for (int s = 1; s <= sp.expansion_steps; ++s) {
+    stop_if_asked("growing radii", s);
     scale_radii(s0 + (1.0 - s0) * static_cast<double>(s) / sp.expansion_steps);
     sim.step();
     if (s % 100 == 0) sim.update_time_step();  // 3D stiffness grows with the radius
@@ -110,6 +123,7 @@ SpecimenData pack_specimen(const Scene& scene, Progress& progress) {
   const double max_wall_speed = 0.01 * sp.mean_radius / sim.dt();
   progress.begin("pack: relaxing", sp.max_relax_steps);
   for (int s = 1; s <= sp.max_relax_steps; ++s) {
+    stop_if_asked("relaxing", s);
     if (target > 0.0) servo_walls(sim.walls(), sim.wall_loads(), target, 0.5, sim.dt(), max_wall_speed, true);
     sim.step();
     progress.update(s, sim.time());

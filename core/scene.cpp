@@ -111,7 +111,7 @@ const Key kKeys[] = {
     {FJDEM_KEY(walls.platen_friction), at_least(0)},
     {FJDEM_KEY(walls.lateral_friction), at_least(0)},
 
-    {FJDEM_KEY(loading.mode), {}, "", "none|uniaxial|triaxial"},
+    {FJDEM_KEY(loading.mode), {}, "", "none|uniaxial|triaxial|brazilian"},
     {FJDEM_KEY(loading.confining_stress), at_least(0), "Pa"},
     {FJDEM_KEY(loading.platen_speed), above(0), "m/s"},
     {FJDEM_KEY(loading.max_axial_strain), open(0, 1)},
@@ -120,11 +120,36 @@ const Key kKeys[] = {
     {FJDEM_KEY(loading.max_confinement_steps), at_least(0)},
     {FJDEM_KEY(loading.servo_gain), open_closed(0, 1)},
     {FJDEM_KEY(loading.quasi_static_limit), above(0)},
+    {FJDEM_KEY(loading.lateral), {}, "", "servo|membrane"},
 
     {FJDEM_KEY(output.file), {}, "", "", true},
     {FJDEM_KEY(output.sample_interval), at_least(1)},
     {FJDEM_KEY(output.frame_interval), at_least(0)},
     {FJDEM_KEY(output.progress_interval), above(0), "s"},
+
+    {FJDEM_KEY(checkpoint.interval_steps), at_least(0), "steps"},
+    {FJDEM_KEY(checkpoint.interval_minutes), at_least(0), "min"},
+    {FJDEM_KEY(checkpoint.file)},
+
+    {FJDEM_KEY(faults.check_interval), at_least(1), "steps"},
+    {FJDEM_KEY(faults.kinetic_energy_factor), above(1)},
+
+    {FJDEM_KEY(membrane.enabled)},
+    {FJDEM_KEY(membrane.thickness), above(0), "m"},
+    {FJDEM_KEY(membrane.modulus), above(0), "Pa"},
+    {FJDEM_KEY(membrane.poisson), open(-1, 0.5)},
+    {FJDEM_KEY(membrane.density), above(0), "kg/m^3"},
+    {FJDEM_KEY(membrane.edge_length), at_least(0), "m"},
+    {FJDEM_KEY(membrane.damping), closed_open(0, 1)},
+    {FJDEM_KEY(membrane.coupling_interval), at_least(1), "steps"},
+    {FJDEM_KEY(membrane.contact_stiffness), at_least(0), "N/m"},
+
+    {FJDEM_KEY(dic.enabled)},
+    {FJDEM_KEY(dic.scalar), {}, "", "axial|hoop|lateral|max_shear|equivalent"},
+    {FJDEM_KEY(dic.spacing), at_least(0), "m"},
+    {FJDEM_KEY(dic.window), at_least(0), "m"},
+    {FJDEM_KEY(dic.interval), at_least(0), "steps"},
+    {FJDEM_KEY(dic.field_interval), at_least(1), "evaluations"},
 
     {FJDEM_KEY(fabric.enabled)},
     {FJDEM_KEY(fabric.interval), at_least(1), "samples"},
@@ -489,6 +514,14 @@ struct Reader {
       fail_pair(scene, "acoustic_emission.enabled", "needs flat joints: acoustic-emission sources are joint cracks",
                 "flat_joint.enabled");
 
+    if (scene.loading.lateral == "membrane" && !scene.membrane.enabled)
+      fail_pair(scene, "loading.lateral", "needs the membrane: set membrane.enabled = true", "membrane.enabled");
+    if (scene.membrane.enabled && scene.loading.lateral != "membrane")
+      fail_pair(scene, "membrane.enabled", "the membrane replaces the lateral walls: set loading.lateral = \"membrane\"",
+                "loading.lateral");
+
+    if (scene.loading.mode == "brazilian" && scene.dimension == 3 && sp.shape != "cylinder")
+      fail_pair(scene, "loading.mode", "a 3D Brazilian disc is cut from a cylinder (core/brazilian.hpp)", "specimen.shape");
     if (scene.loading.mode == "triaxial" && !(scene.loading.confining_stress > 0))
       fail_pair(scene, "loading.confining_stress", "must be > 0 (Pa) for a triaxial test",
                 "loading.mode");

@@ -76,6 +76,7 @@ struct LoadingParams {
   int max_confinement_steps = 200000;
   double servo_gain = 0.5;            // fraction of the PFC servo gain (stable below 1)
   double quasi_static_limit = 0.01;   // warn when the unbalanced-force ratio exceeds it
+  std::string lateral = "servo";      // servo (lateral walls) | membrane (the FEM membrane, [membrane])
 };
 
 struct OutputParams {
@@ -83,6 +84,19 @@ struct OutputParams {
   int sample_interval = 200;       // steps between time-series rows
   int frame_interval = 0;          // steps between particle frames; 0 = first and last only
   double progress_interval = 0.5;  // s between progress-line updates on a terminal
+};
+
+// Checkpoints (docs/checkpoint.md). SIGINT and SIGTERM write one whatever these say.
+struct CheckpointParams {
+  int interval_steps = 0;         // steps between checkpoints; 0 = none by step count
+  double interval_minutes = 0.0;  // wall-clock minutes between checkpoints; 0 = none by time
+  std::string file;               // "" = beside the output: RUN.h5 -> RUN.ckpt.h5
+};
+
+// Fault detection (docs/checkpoint.md, Faults).
+struct FaultParams {
+  int check_interval = 10;              // steps between scans for NaN/Inf, escapes and blow-ups
+  double kinetic_energy_factor = 10.0;  // blow-up: kinetic energy above this x the energy put in
 };
 
 // Fabric and contact-force anisotropy (docs/fabric.md): nothing is computed when not enabled.
@@ -106,6 +120,30 @@ struct AcousticEmissionParams {
   int window_events = 200;           // events (>= Mc) per window of the sliding b-value
 };
 
+// The FEM membrane around the specimen (docs/membrane.md): replaces the lateral walls in the
+// loading stages and carries the confining pressure; nothing exists when not enabled.
+struct MembraneParams {
+  bool enabled = false;
+  double thickness = 0.5e-3;      // m
+  double modulus = 1.5e6;         // Pa
+  double poisson = 0.45;
+  double density = 1100.0;        // kg/m^3
+  double edge_length = 0.0;       // m, of the elements; 0 = 5 mean radii (2.5 diameters)
+  double damping = 0.2;           // mass-proportional, fraction of critical at a node's contact frequency
+  int coupling_interval = 1;      // DEM steps per coupling step
+  double contact_stiffness = 0.0; // N/m of particle-facet contacts; 0 = that of a rigid wall
+};
+
+// Virtual DIC (docs/membrane.md): strain maps and the strain-variance series S(axial strain).
+struct DicParams {
+  bool enabled = false;
+  std::string scalar = "max_shear";  // axial | hoop | lateral | max_shear | equivalent
+  double spacing = 0.0;              // m, grid spacing (2D, 3D without membrane); 0 = 6 mean radii
+  double window = 0.0;               // m, window radius around a grid point; 0 = the spacing
+  int interval = 0;                  // steps between evaluations; 0 = output.sample_interval
+  int field_interval = 1;            // evaluations between written field frames
+};
+
 struct Scene {
   std::string title;
   int dimension = 2;
@@ -118,6 +156,10 @@ struct Scene {
   WallParams walls;
   LoadingParams loading;
   OutputParams output;
+  CheckpointParams checkpoint;
+  FaultParams faults;
+  MembraneParams membrane;
+  DicParams dic;
   FabricParams fabric;
   AcousticEmissionParams acoustic_emission;
 

@@ -5,6 +5,8 @@
 #include <tuple>
 #include <sstream>
 
+#include "checkpoint.hpp"
+#include "coupling/membrane_coupling.hpp"
 #include "errors.hpp"
 #include "kernels/integrate.hpp"
 
@@ -45,6 +47,15 @@ double critical_time_step(const Particles<Dim>& p, const ContactStore<Dim>& s, c
   return smallest;
 }
 
+// A kernel of its own: nvcc does not allow device lambdas in constructors.
+template <int Dim>
+double mean_particle_radius(const Particles<Dim>& p) {
+  auto radius = p.radius;
+  double sum = 0.0;
+  Kokkos::parallel_reduce("mean_radius", p.count, KOKKOS_LAMBDA(int i, double& s) { s += radius(i); }, sum);
+  return sum / p.count;
+}
+
 template <int Dim>
 Simulation<Dim>::Simulation(Particles<Dim> particles, WallSet<Dim> walls, const SimulationConfig& config)
     : particles_(particles), walls_(walls), config_(config), neighbors_(0.0, 0.0) {
@@ -52,12 +63,7 @@ Simulation<Dim>::Simulation(Particles<Dim> particles, WallSet<Dim> walls, const 
   if (n < 1) throw InputError("a simulation needs at least one particle");
   if (walls_.count > kMaxWalls) throw InputError("at most " + std::to_string(kMaxWalls) + " walls");
   double skin = config_.skin;
-  if (skin <= 0.0) {
-    double sum = 0.0;
-    auto radius = particles_.radius;
-    Kokkos::parallel_reduce("mean_radius", n, KOKKOS_LAMBDA(int i, double& s) { s += radius(i); }, sum);
-    skin = 0.2 * sum / n;
-  }
+  if (skin <= 0.0) skin = 0.2 * mean_particle_radius(particles_);
   neighbors_ = NeighborSearch<Dim>(skin, config_.range);
   wall_shear_ = Kokkos::View<double***>("wall_shear", n, kMaxWalls, Dim);
   wall_partial_ = Kokkos::View<double***>("wall_partial", n, kMaxWalls, WallColumn<Dim>::kCount);
@@ -77,6 +83,7 @@ Simulation<Dim>::Simulation(Particles<Dim> particles, WallSet<Dim> walls, const 
 
 template <int Dim>
 void Simulation<Dim>::after_rebuild() {
+  check_state();  // first: a NaN or escaped particle also loses its contacts, which would mislead
   remap_contact_history(contacts_);
   if (config_.flat_joints) {
     const int before = joint_counts().joints;
@@ -89,7 +96,6 @@ void Simulation<Dim>::after_rebuild() {
       throw RuntimeError(std::to_string(before - after) + " flat joint(s) left the neighbour list at step " +
                          std::to_string(step_) + ": particles moved apart faster than the skin allows");
   }
-  check_bounds();
 }
 
 template <int Dim>
@@ -202,6 +208,9 @@ std::vector<AeEventRecord> Simulation<Dim>::drain_ae_events(bool all) {
 template <int Dim>
 void Simulation<Dim>::update_time_step() {
   critical_dt_ = critical_time_step(particles_, contacts_, walls_, config_.law, neighbors_.range() + neighbors_.skin());
+  if (membrane_)
+    critical_dt_ = std::min(critical_dt_, membrane_->particle_critical_time_step(particles_, contacts_, walls_, config_.law,
+                                                                                neighbors_.range() + neighbors_.skin()));
   if (config_.fixed_dt > 0.0) {
     dt_ = config_.fixed_dt;
     if (dt_ > critical_dt_ && !config_.force_dt) {
@@ -214,27 +223,109 @@ void Simulation<Dim>::update_time_step() {
   } else {
     dt_ = config_.safety * critical_dt_;
   }
+  if (membrane_) membrane_->set_time_step(dt_, config_.law);
 }
 
 template <int Dim>
-void Simulation<Dim>::check_bounds() const {
-  bool checked = false;
-  for (int k = 0; k < Dim; ++k) checked |= config_.bounds_hi[k] > config_.bounds_lo[k];
-  if (!checked) return;
-  auto x = particles_.x;
+void Simulation<Dim>::attach_membrane(std::shared_ptr<MembraneCoupling<Dim>> membrane) {
+  if (walls_.count >= kMaxWalls)
+    throw InputError("a membrane needs a free wall slot: at most " + std::to_string(kMaxWalls - 1) + " walls with it");
+  membrane_ = std::move(membrane);
+  membrane_->attach(particles_, neighbors_.skin());
+  update_time_step();
+  evaluate_forces(0.0);
+  energy_.initial += membrane_load_.elastic;  // the membrane's contacts at the start
+}
+
+namespace {
+
+// What a fault scan checks, per particle in this order; the first failing one is reported.
+enum FaultQuantity : int { kFaultX, kFaultV, kFaultOmega, kFaultForce, kFaultMoment, kFaultEscaped };
+
+const char* fault_quantity_name(int q) {
+  static const char* names[] = {"position x", "velocity v", "angular velocity omega", "force", "moment"};
+  return names[q];
+}
+
+template <class HostRow>
+std::string components(const HostRow& row, const char* unit) {
+  std::ostringstream o;
+  o.precision(6);
+  o << "(";
+  for (size_t k = 0; k < row.extent(0); ++k) o << (k ? ", " : "") << row(k);
+  o << ") " << unit;
+  return o.str();
+}
+
+}  // namespace
+
+template <int Dim>
+void Simulation<Dim>::check_state() const {
+  bool bounded = false;
   Vec<Dim> lo, hi;  // plain vectors in the kernel (no std::array on a device)
   for (int k = 0; k < Dim; ++k) {
     lo[k] = config_.bounds_lo[k];
     hi[k] = config_.bounds_hi[k];
+    bounded |= hi[k] > lo[k];
   }
-  int escaped = 0;
-  Kokkos::parallel_reduce("escaped", particles_.count, KOKKOS_LAMBDA(int i, int& count) {
-    for (int k = 0; k < Dim; ++k)
-      if (!(x(i, k) >= lo[k] && x(i, k) <= hi[k])) { ++count; break; }
-  }, escaped);
-  if (escaped > 0)
-    throw RuntimeError(std::to_string(escaped) + " particle(s) left the specimen's bounding region at step " +
-                       std::to_string(step_) + ": the run is unstable (time step, loading speed or walls)");
+  auto x = particles_.x; auto v = particles_.v; auto omega = particles_.omega;
+  auto force = particles_.force; auto moment = particles_.moment;
+  // The smallest quantity * particles + particle that fails: the same report on every backend,
+  // and a NaN position (where a NaN force lands one step later) before the NaN forces it spreads.
+  const long n = particles_.count;
+  long first = 0;
+  Kokkos::parallel_reduce("fault_scan", particles_.count, KOKKOS_LAMBDA(int i, long& m) {
+    int q = -1;
+    for (int k = 0; k < Dim && q < 0; ++k) if (!compat::isfinite(x(i, k))) q = kFaultX;
+    for (int k = 0; k < Dim && q < 0; ++k) if (!compat::isfinite(v(i, k))) q = kFaultV;
+    for (int k = 0; k < kSpinDim<Dim> && q < 0; ++k) if (!compat::isfinite(omega(i, k))) q = kFaultOmega;
+    for (int k = 0; k < Dim && q < 0; ++k) if (!compat::isfinite(force(i, k))) q = kFaultForce;
+    for (int k = 0; k < kSpinDim<Dim> && q < 0; ++k) if (!compat::isfinite(moment(i, k))) q = kFaultMoment;
+    for (int k = 0; k < Dim && q < 0 && bounded; ++k) if (!(x(i, k) >= lo[k] && x(i, k) <= hi[k])) q = kFaultEscaped;
+    if (q >= 0 && q * n + i < m) m = q * n + i;
+  }, Kokkos::Min<long>(first));
+  const long none = Kokkos::reduction_identity<long>::min();
+  if (first != none) {
+    const int q = static_cast<int>(first / n), i = static_cast<int>(first % n);
+    auto row = [i](const auto& view) {
+      return Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), Kokkos::subview(view, i, Kokkos::ALL()));
+    };
+    std::ostringstream msg;
+    msg.precision(6);
+    msg << "particle " << i << " at step " << step_ << " (t = " << time_ << " s): ";
+    if (q == kFaultEscaped) {
+      msg << "left the specimen's bounding region: x = " << components(row(x), "m") << ", outside ";
+      for (int k = 0; k < Dim; ++k) msg << (k ? " x " : "") << "[" << lo[k] << ", " << hi[k] << "]";
+      msg << " m";
+    } else {
+      msg << "its " << fault_quantity_name(q) << " is not finite (NaN or infinite): x = " << components(row(x), "m")
+          << ", v = " << components(row(v), "m/s") << ", omega = " << components(row(omega), "rad/s")
+          << ", force = " << components(row(force), "N");
+    }
+    msg << "; the run is unstable (time step, loading speed or walls)";
+    throw RuntimeError(msg.str());
+  }
+  if (config_.kinetic_energy_factor <= 0.0 || step_ == 0) return;  // the bookkeeping begins after step 0
+  // In exact arithmetic kinetic <= initial + work in (elastic energy and losses are >= 0), so a
+  // kinetic energy several times the energy put in was made by the integration: a blow-up.
+  const double kinetic = kinetic_energy(particles_);
+  const double put_in = std::max(0.0, energy_.initial + energy_.wall_work + energy_.gravity_work);
+  if (!(kinetic > config_.kinetic_energy_factor * put_in)) return;
+  Kokkos::MaxLoc<double, int>::value_type fastest;
+  Kokkos::parallel_reduce("fastest_particle", particles_.count, KOKKOS_LAMBDA(int p, Kokkos::MaxLoc<double, int>::value_type& m) {
+    double v2 = 0.0;
+    for (int k = 0; k < Dim; ++k) v2 += v(p, k) * v(p, k);
+    if (v2 > m.val || (v2 == m.val && p < m.loc)) { m.val = v2; m.loc = p; }
+  }, Kokkos::MaxLoc<double, int>(fastest));
+  std::ostringstream msg;
+  msg.precision(6);
+  msg << "kinetic-energy blow-up at step " << step_ << " (t = " << time_ << " s): kinetic energy " << kinetic
+      << " J is above faults.kinetic_energy_factor = " << config_.kinetic_energy_factor
+      << " times the energy put in (initial + work of walls and gravity, " << put_in << " J); fastest: particle "
+      << fastest.loc << " at " << std::sqrt(fastest.val) << " m/s, x = "
+      << components(Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), Kokkos::subview(x, fastest.loc, Kokkos::ALL())), "m")
+      << "; the run is unstable (time step, loading speed or walls)";
+  throw RuntimeError(msg.str());
 }
 
 template <int Dim>
@@ -252,13 +343,16 @@ void Simulation<Dim>::evaluate_forces(double dt) {
   for (int k = 0; k < Dim; ++k) gravity[k] = config_.gravity[k];
   gather_contact_forces(particles_, contacts_, gravity);
   wall_loads_.assign(walls_.count, WallLoad<Dim>{});
-  if (walls_.count == 0) return;
-  add_wall_forces(particles_, walls_, config_.law, dt, wall_shear_, wall_partial_);
-  const auto sums = sum_wall_partials(wall_partial_, wall_block_sums_, particles_.count, walls_.count);
+  // The membrane's sums take the slot after the walls and are reduced with theirs.
+  const int slots = walls_.count + (membrane_ ? 1 : 0);
+  if (slots == 0) return;
+  if (walls_.count > 0) add_wall_forces(particles_, walls_, config_.law, dt, wall_shear_, wall_partial_);
+  if (membrane_) membrane_->add_forces(particles_, config_.law, dt, wall_partial_, walls_.count);
+  const auto sums = sum_wall_partials(wall_partial_, wall_block_sums_, particles_.count, slots);
   using Col = WallColumn<Dim>;
-  for (int w = 0; w < walls_.count; ++w) {
+  for (int w = 0; w < slots; ++w) {
     const double* row = &sums[w * Col::kCount];
-    auto& load = wall_loads_[w];
+    auto& load = w < walls_.count ? wall_loads_[w] : membrane_load_;
     for (int k = 0; k < Dim; ++k) load.force[k] = row[Col::kForce + k];
     load.normal_force = row[Col::kNormalForce];
     load.stiffness = row[Col::kStiffness];
@@ -294,10 +388,19 @@ void Simulation<Dim>::step() {
     wall.radius += dt * wall.radial_velocity;
   }
 
-  if (neighbors_.update_if_needed(particles_, contacts_)) {
+  const double membrane_power_before = membrane_load_.power;
+  bool rebuilt = false;
+  try {
+    rebuilt = neighbors_.update_if_needed(particles_, contacts_);
+  } catch (const RuntimeError&) {
+    check_state();  // names the particle, where the search can only say that one is lost
+    throw;
+  }
+  if (rebuilt) {
     after_rebuild();
     update_time_step();
   }
+  if (membrane_) membrane_->advance(particles_, walls_, dt, rebuilt);
   evaluate_forces(dt);
   if (ae_) {
     // The cracks of this step are still in the buffer (drains happen between steps).
@@ -306,10 +409,12 @@ void Simulation<Dim>::step() {
   }
   // Trapezoid rule over the step; the power is re-evaluated with the same wall velocity.
   for (int w = 0; w < walls_.count; ++w) energy_.wall_work += 0.5 * (power_before[w] + wall_loads_[w].power) * dt;
+  if (membrane_) energy_.wall_work += 0.5 * (membrane_power_before + membrane_load_.power) * dt;
 
   energy_.damping -= half_kick(particles_, dt, config_.local_damping, false);
   ++step_;
   time_ += dt;
+  if (config_.fault_check_interval > 0 && step_ % config_.fault_check_interval == 0) check_state();
 }
 
 template <int Dim>
@@ -325,6 +430,7 @@ EnergyBalance Simulation<Dim>::energy() const {
   double elastic = 0.0;
   Kokkos::parallel_reduce("elastic_energy", contacts_.count, KOKKOS_LAMBDA(int c, double& s) { s += stored(c); }, elastic);
   for (const auto& load : wall_loads_) elastic += load.elastic;
+  if (membrane_) elastic += membrane_load_.elastic;
   e.elastic = elastic;
   return e;
 }
@@ -372,6 +478,326 @@ double Simulation<Dim>::unbalanced_force_ratio() const {
   const int touching_count = touching_contacts();
   if (touching_count == 0 || contact == 0.0) return unbalanced > 0.0 ? 1.0 : 0.0;
   return (unbalanced / particles_.count) / (contact / touching_count);
+}
+
+// ---- Checkpoints (docs/checkpoint.md, What is saved) -----------------------------------------
+
+namespace {
+
+template <class Part>
+void save_part(CheckpointWriter& w, const char* group, const Part& part) {
+  if constexpr (SavesCheckpoint<Part>::value) {
+    auto g = w.group(group);
+    part.save_checkpoint(w);
+  } else {
+    throw RuntimeError(std::string("a checkpoint cannot hold the state of ") + group + " yet");
+  }
+}
+
+template <class Part>
+void load_part(CheckpointReader& r, const char* group, Part& part) {
+  if constexpr (SavesCheckpoint<Part>::value) {
+    auto g = r.group(group);
+    part.load_checkpoint(r);
+  } else {
+    r.fail(std::string("a checkpoint cannot hold the state of ") + group + " yet");
+  }
+}
+
+template <int Dim>
+void save_loads(CheckpointWriter& w, const std::vector<WallLoad<Dim>>& loads) {
+  std::vector<double> force, normal_force, stiffness, elastic, power;
+  for (const auto& l : loads) {
+    for (int k = 0; k < Dim; ++k) force.push_back(l.force[k]);
+    normal_force.push_back(l.normal_force);
+    stiffness.push_back(l.stiffness);
+    elastic.push_back(l.elastic);
+    power.push_back(l.power);
+  }
+  w.vector("force", force);
+  w.vector("normal_force", normal_force);
+  w.vector("stiffness", stiffness);
+  w.vector("elastic", elastic);
+  w.vector("power", power);
+}
+
+template <int Dim>
+void load_loads(CheckpointReader& r, std::vector<WallLoad<Dim>>& loads) {
+  const auto force = r.vector<double>("force"), normal_force = r.vector<double>("normal_force");
+  const auto stiffness = r.vector<double>("stiffness"), elastic = r.vector<double>("elastic");
+  const auto power = r.vector<double>("power");
+  const std::size_t n = normal_force.size();
+  if (force.size() != n * Dim || stiffness.size() != n || elastic.size() != n || power.size() != n)
+    r.fail("the wall loads have inconsistent lengths");
+  loads.assign(n, WallLoad<Dim>{});
+  for (std::size_t w = 0; w < n; ++w) {
+    for (int k = 0; k < Dim; ++k) loads[w].force[k] = force[w * Dim + k];
+    loads[w].normal_force = normal_force[w];
+    loads[w].stiffness = stiffness[w];
+    loads[w].elastic = elastic[w];
+    loads[w].power = power[w];
+  }
+}
+
+}  // namespace
+
+template <int Dim>
+std::vector<std::string> Simulation<Dim>::unsaved_parts() const {
+  std::vector<std::string> parts;
+  if (ae_ && !SavesCheckpoint<AcousticEmission<Dim>>::value) parts.push_back("acoustic emission (open events)");
+  if (membrane_ && !SavesCheckpoint<MembraneCoupling<Dim>>::value) parts.push_back("the membrane");
+  return parts;
+}
+
+template <int Dim>
+void Simulation<Dim>::save_state(CheckpointWriter& w) const {
+  w.value("dimension", Dim);
+  w.value("step", step_);
+  w.value("time", time_);
+  w.value("dt", dt_);
+  w.value("critical_dt", critical_dt_);
+  w.value("cracks_since_ae", cracks_since_ae_);
+  {
+    auto g = w.group("energy");
+    w.value("slip_and_viscous", energy_.slip_and_viscous);
+    w.value("damping", energy_.damping);
+    w.value("bond_breakage", energy_.bond_breakage);
+    w.value("wall_work", energy_.wall_work);
+    w.value("gravity_work", energy_.gravity_work);
+    w.value("initial", energy_.initial);
+  }
+  {
+    const auto& p = particles_;
+    auto g = w.group("particles");
+    w.value("count", p.count);
+    w.view("x", p.x);
+    w.view("v", p.v);
+    w.view("force", p.force);
+    w.view("omega", p.omega);
+    w.view("moment", p.moment);
+    w.view("radius", p.radius);
+    w.view("mass", p.mass);
+    w.view("inertia", p.inertia);
+    w.view("fixed", p.fixed);
+  }
+  {
+    // The list itself, not only its history: a list rebuilt at the restart would order (and so
+    // sum) the contacts differently from the uninterrupted run.
+    const auto& c = contacts_;
+    auto g = w.group("contacts");
+    w.value("count", c.count);
+    w.value("capacity", c.capacity);
+    w.view("row_start", c.row_start);
+    w.view("first", c.first);
+    w.view("second", c.second);
+    w.view("previous_index", c.previous_index);
+    w.view("shear_force", c.shear_force);
+    w.view("force_on_second", c.force_on_second);
+    w.view("moment_on_first", c.moment_on_first);
+    w.view("moment_on_second", c.moment_on_second);
+    w.view("elastic_energy", c.elastic_energy);
+    w.view("force_magnitude", c.force_magnitude);
+    w.view("touching", c.touching);
+    w.view("particle_start", c.particle_start);
+    w.view("particle_entries", c.particle_entries);
+  }
+  {
+    auto g = w.group("neighbors");
+    w.value("skin", neighbors_.skin());
+    w.value("range", neighbors_.range());
+    w.value("rebuilds", neighbors_.rebuilds());
+    w.view("x_at_build", neighbors_.positions_at_build());
+    w.view("r_at_build", neighbors_.radii_at_build());
+  }
+  {
+    auto g = w.group("walls");
+    std::vector<int> kind;
+    std::vector<double> point, normal, velocity, radius, radial_velocity, friction;
+    for (int i = 0; i < walls_.count; ++i) {
+      const auto& wall = walls_.wall[i];
+      kind.push_back(wall.kind);
+      for (int k = 0; k < Dim; ++k) {
+        point.push_back(wall.point[k]);
+        normal.push_back(wall.normal[k]);
+        velocity.push_back(wall.velocity[k]);
+      }
+      radius.push_back(wall.radius);
+      radial_velocity.push_back(wall.radial_velocity);
+      friction.push_back(wall.friction);
+    }
+    w.value("count", walls_.count);
+    w.vector("kind", kind);
+    w.vector("point", point);
+    w.vector("normal", normal);
+    w.vector("velocity", velocity);
+    w.vector("radius", radius);
+    w.vector("radial_velocity", radial_velocity);
+    w.vector("friction", friction);
+    w.view("shear", wall_shear_);
+    {
+      auto l = w.group("loads");
+      save_loads<Dim>(w, wall_loads_);
+    }
+  }
+  if (config_.flat_joints) {
+    auto g = w.group("flat_joints");
+    w.view("is_joint", joints_.is_joint);
+    w.view("frame", joints_.frame);
+    w.view("state", joints_.state);
+    w.view("gap", joints_.gap);
+    w.view("normal_force", joints_.normal_force);
+    w.view("shear_force", joints_.shear_force);
+    // Cracks not yet drained (the driver drains at its samples; a checkpoint may fall between).
+    auto c = w.group("cracks");
+    int count = 0;
+    Kokkos::deep_copy(count, cracks_.count);
+    const int held = std::min(count, cracks_.capacity);
+    const auto used = std::make_pair(0, held);
+    w.value("count", count);
+    w.value("capacity", cracks_.capacity);
+    w.view("step", Kokkos::subview(cracks_.step, used));
+    w.view("time", Kokkos::subview(cracks_.time, used));
+    w.view("type", Kokkos::subview(cracks_.type, used));
+    w.view("position", Kokkos::subview(cracks_.position, used, Kokkos::ALL()));
+    w.view("where", Kokkos::subview(cracks_.where, used, Kokkos::ALL()));
+  }
+  if (ae_) save_part(w, "acoustic_emission", *ae_);
+  if (membrane_) {
+    {
+      auto l = w.group("membrane_load");
+      save_loads<Dim>(w, {membrane_load_});
+    }
+    save_part(w, "membrane", *membrane_);
+  }
+}
+
+template <int Dim>
+void Simulation<Dim>::load_state(CheckpointReader& r) {
+  if (r.integer("dimension") != Dim) r.fail("written by a " + std::to_string(r.integer("dimension")) + "D run");
+  step_ = r.integer("step");
+  time_ = r.real("time");
+  dt_ = r.real("dt");
+  critical_dt_ = r.real("critical_dt");
+  cracks_since_ae_ = r.flag("cracks_since_ae");
+  {
+    auto g = r.group("energy");
+    energy_.slip_and_viscous = r.real("slip_and_viscous");
+    energy_.damping = r.real("damping");
+    energy_.bond_breakage = r.real("bond_breakage");
+    energy_.wall_work = r.real("wall_work");
+    energy_.gravity_work = r.real("gravity_work");
+    energy_.initial = r.real("initial");
+  }
+  {
+    // Into the existing Views: the driver shares them (particles() hands them out).
+    const auto& p = particles_;
+    auto g = r.group("particles");
+    if (r.integer("count") != p.count)
+      r.fail("holds " + std::to_string(r.integer("count")) + " particles, this run has " + std::to_string(p.count));
+    r.view_into("x", p.x);
+    r.view_into("v", p.v);
+    r.view_into("force", p.force);
+    r.view_into("omega", p.omega);
+    r.view_into("moment", p.moment);
+    r.view_into("radius", p.radius);
+    r.view_into("mass", p.mass);
+    r.view_into("inertia", p.inertia);
+    r.view_into("fixed", p.fixed);
+  }
+  {
+    using Store = ContactStore<Dim>;
+    auto& c = contacts_;
+    auto g = r.group("contacts");
+    c.count = static_cast<int>(r.integer("count"));
+    c.capacity = static_cast<int>(r.integer("capacity"));
+    c.row_start = r.view<Kokkos::View<int*>>("row_start", "row_start");
+    c.first = r.view<Kokkos::View<int*>>("first", "first");
+    c.second = r.view<Kokkos::View<int*>>("second", "second");
+    c.previous_index = r.view<Kokkos::View<int*>>("previous_index", "previous_index");
+    c.shear_force = r.view<typename Store::Vectors>("shear_force", "shear_force");
+    c.force_on_second = r.view<typename Store::Vectors>("force_on_second", "force_on_second");
+    c.moment_on_first = r.view<typename Store::Spins>("moment_on_first", "moment_on_first");
+    c.moment_on_second = r.view<typename Store::Spins>("moment_on_second", "moment_on_second");
+    c.elastic_energy = r.view<Kokkos::View<double*>>("elastic_energy", "elastic_energy");
+    c.force_magnitude = r.view<Kokkos::View<double*>>("force_magnitude", "force_magnitude");
+    c.touching = r.view<Kokkos::View<int*>>("touching", "touching");
+    c.particle_start = r.view<Kokkos::View<int*>>("particle_start", "particle_start");
+    c.particle_entries = r.view<Kokkos::View<int*>>("particle_entries", "particle_entries");
+    if (c.row_start.extent(0) != static_cast<size_t>(particles_.count + 1) ||
+        c.first.extent(0) != static_cast<size_t>(c.count) || c.shear_force.extent(0) != static_cast<size_t>(c.count) ||
+        c.force_on_second.extent(0) != static_cast<size_t>(c.capacity))
+      r.fail("the contact list does not fit its counts");
+  }
+  {
+    auto g = r.group("neighbors");
+    if (r.real("skin") != neighbors_.skin() || r.real("range") != neighbors_.range())
+      r.fail("the neighbour search skin or range differs from this run's (another scene or specimen?)");
+    neighbors_.restore(r.view<typename Particles<Dim>::Vectors>("x_at_build", "x_at_build"),
+                       r.view<Kokkos::View<double*>>("r_at_build", "r_at_build"),
+                       static_cast<int>(r.integer("rebuilds")));
+  }
+  {
+    auto g = r.group("walls");
+    if (r.integer("count") != walls_.count)
+      r.fail("holds " + std::to_string(r.integer("count")) + " walls, this run has " + std::to_string(walls_.count));
+    const auto kind = r.vector<int>("kind");
+    const auto point = r.vector<double>("point"), normal = r.vector<double>("normal");
+    const auto velocity = r.vector<double>("velocity"), radius = r.vector<double>("radius");
+    const auto radial_velocity = r.vector<double>("radial_velocity"), friction = r.vector<double>("friction");
+    const std::size_t n = walls_.count;
+    if (kind.size() != n || point.size() != n * Dim || normal.size() != n * Dim || velocity.size() != n * Dim ||
+        radius.size() != n || radial_velocity.size() != n || friction.size() != n)
+      r.fail("the walls have inconsistent lengths");
+    for (std::size_t i = 0; i < n; ++i) {
+      auto& wall = walls_.wall[i];
+      wall.kind = kind[i];
+      for (int k = 0; k < Dim; ++k) {
+        wall.point[k] = point[i * Dim + k];
+        wall.normal[k] = normal[i * Dim + k];
+        wall.velocity[k] = velocity[i * Dim + k];
+      }
+      wall.radius = radius[i];
+      wall.radial_velocity = radial_velocity[i];
+      wall.friction = friction[i];
+    }
+    r.view_into("shear", wall_shear_);
+    auto l = r.group("loads");
+    load_loads<Dim>(r, wall_loads_);
+  }
+  if (config_.flat_joints) {
+    auto g = r.group("flat_joints");
+    joints_.is_joint = r.view<Kokkos::View<int*>>("is_joint", "fj_is_joint");
+    joints_.frame = r.view<Kokkos::View<double**>>("frame", "fj_frame");
+    joints_.state = r.view<Kokkos::View<int**>>("state", "fj_state");
+    joints_.gap = r.view<Kokkos::View<double**>>("gap", "fj_gap");
+    joints_.normal_force = r.view<Kokkos::View<double**>>("normal_force", "fj_normal_force");
+    joints_.shear_force = r.view<Kokkos::View<double**>>("shear_force", "fj_shear_force");
+    if (joints_.is_joint.extent(0) != static_cast<size_t>(contacts_.count))
+      r.fail("the flat joints do not match the contact list");
+    auto c = r.group("cracks");
+    if (r.integer("capacity") != cracks_.capacity)
+      r.fail("crack buffer of " + std::to_string(r.integer("capacity")) + " records, this run has " +
+             std::to_string(cracks_.capacity));
+    const int count = static_cast<int>(r.integer("count"));
+    const auto used = std::make_pair(0, std::min(count, cracks_.capacity));
+    Kokkos::deep_copy(cracks_.count, count);
+    r.view_into("step", Kokkos::subview(cracks_.step, used));
+    r.view_into("time", Kokkos::subview(cracks_.time, used));
+    r.view_into("type", Kokkos::subview(cracks_.type, used));
+    r.view_into("position", Kokkos::subview(cracks_.position, used, Kokkos::ALL()));
+    r.view_into("where", Kokkos::subview(cracks_.where, used, Kokkos::ALL()));
+  }
+  if (ae_) load_part(r, "acoustic_emission", *ae_);
+  if (membrane_) {
+    {
+      auto l = r.group("membrane_load");
+      std::vector<WallLoad<Dim>> loads;
+      load_loads<Dim>(r, loads);
+      if (loads.size() != 1) r.fail("the membrane load is not one row");
+      membrane_load_ = loads[0];
+    }
+    load_part(r, "membrane", *membrane_);
+  }
 }
 
 template double critical_time_step<2>(const Particles<2>&, const ContactStore<2>&, const WallSet<2>&, const ContactLaw&, double);

@@ -17,6 +17,11 @@
 
 namespace fjdem {
 
+template <int Dim>
+class MembraneCoupling;  // coupling/membrane_coupling.hpp
+class CheckpointWriter;  // core/checkpoint.hpp
+class CheckpointReader;
+
 struct SimulationConfig {
   ContactLaw law;                 // unbonded contacts (particles and walls)
   double local_damping = 0.0;     // Cundall alpha
@@ -33,6 +38,13 @@ struct SimulationConfig {
   AeParams ae;
   // Particles outside this box (m) have escaped; the run stops. Zero size = no check.
   std::array<double, 3> bounds_lo{0.0, 0.0, 0.0}, bounds_hi{0.0, 0.0, 0.0};
+  // Every this many steps (and at each neighbour-list rebuild) the particle state is scanned for
+  // NaN/Inf and escapes, and the kinetic energy compared with the energy put in (docs/checkpoint.md,
+  // Faults). 0 = only at rebuilds.
+  int fault_check_interval = 10;
+  // Kinetic energy above this multiple of the energy put in (initial + work of walls and
+  // gravity) is a blow-up; 0 = no such check (packing, whose radius growth does unbooked work).
+  double kinetic_energy_factor = 0.0;
 };
 
 // What each wall feels from the particles, summed over them (on the particles: sign as given).
@@ -99,6 +111,12 @@ class Simulation {
   WallSet<Dim>& walls() { return walls_; }
   const WallSet<Dim>& walls() const { return walls_; }
   const std::vector<WallLoad<Dim>>& wall_loads() const { return wall_loads_; }
+  // The FEM membrane around the specimen (coupling/membrane_coupling.hpp), when attached: its
+  // facets act on the particles like a wall (their sums in membrane_load(); its work, elastic
+  // energy and losses join wall_work, elastic and slip_and_viscous of the energy balance).
+  void attach_membrane(std::shared_ptr<MembraneCoupling<Dim>> membrane);
+  MembraneCoupling<Dim>* membrane() const { return membrane_.get(); }
+  const WallLoad<Dim>& membrane_load() const { return membrane_load_; }
   const ContactStore<Dim>& contacts() const { return contacts_; }
   // Flat-joint state per contact (empty Views when flat joints are off).
   const FlatJointStore<Dim>& joints() const { return joints_; }
@@ -134,9 +152,20 @@ class Simulation {
   // Recomputes the critical time step (after radii or stiffness change) and dt when automatic.
   void update_time_step();
 
+  // The whole state of the time loop into / from a checkpoint (core/checkpoint.hpp, layout in
+  // docs/checkpoint.md). load_state needs a simulation built from the same scene and specimen.
+  void save_state(CheckpointWriter& w) const;
+  void load_state(CheckpointReader& r);
+  // Optional parts attached whose state a checkpoint cannot hold yet (empty: it holds everything).
+  std::vector<std::string> unsaved_parts() const;
+
+  // NaN/Inf in the particle state, escaped particles, kinetic-energy blow-up: throws a
+  // RuntimeError naming the particle, the step and the quantity. (Public only because nvcc does
+  // not allow device lambdas in private member functions.)
+  void check_state() const;
+
  private:
   void evaluate_forces(double dt);
-  void check_bounds() const;
   void after_rebuild();
 
   Particles<Dim> particles_;
@@ -146,6 +175,8 @@ class Simulation {
   NeighborSearch<Dim> neighbors_;
   Kokkos::View<double***> wall_shear_, wall_partial_, wall_block_sums_;
   std::vector<WallLoad<Dim>> wall_loads_;
+  std::shared_ptr<MembraneCoupling<Dim>> membrane_;  // null unless attach_membrane
+  WallLoad<Dim> membrane_load_;
   FlatJointStore<Dim> joints_;
   CrackBuffer<Dim> cracks_;
   std::optional<AcousticEmission<Dim>> ae_;  // only when config_.acoustic_emission

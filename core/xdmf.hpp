@@ -56,6 +56,9 @@ class XdmfRecorder {
                bool joints);
   // After out.append_frame: records the frame (and the joint rows written with it) and rewrites.
   void add_frame(const OutputFile& out, std::int64_t step, double time, std::uint64_t joint_rows);
+  // After a restart: the frames the file already holds (as a restart's file is cut back to its
+  // checkpoint). A frame shows the cracks and AE events begun by its step.
+  void resume(const OutputFile& out);
   // Row counts of the tables as they are now (call before out.close(), then write()).
   void update(const OutputFile& out);
   void write() const;

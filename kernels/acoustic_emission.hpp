@@ -375,6 +375,21 @@ class AcousticEmission {
   // The most event slots in use at once so far (open and waiting), for sizing event_capacity.
   int peak_held() const { return peak_held_; }
 
+  // Checkpoints (core/checkpoint.hpp): every device array of the events, so that open events go
+  // on after a restart. Templates, so that this header needs no checkpoint code.
+  template <class Writer>
+  void save_checkpoint(Writer& w) const {
+    for_each_view([&](const char* name, const auto& view) { w.view(name, view); });
+    w.value("maybe_active", maybe_active_);
+    w.value("peak_held", peak_held_);
+  }
+  template <class Reader>
+  void load_checkpoint(Reader& r) {
+    for_each_view([&](const char* name, const auto& view) { r.view_into(name, view); });
+    maybe_active_ = r.flag("maybe_active");
+    peak_held_ = static_cast<int>(r.integer("peak_held"));
+  }
+
   // After each force evaluation. `new_cracks`: the evaluation(s) since the last call broke
   // elements. Without cracks and with no event open, nothing is launched.
   void after_forces(const Particles<Dim>& p, const ContactStore<Dim>& cs, const CrackBuffer<Dim>& cb, bool new_cracks,
@@ -467,6 +482,32 @@ class AcousticEmission {
     if (bits & detail::kPartnersFull)
       throw RuntimeError("acoustic emission: a source particle has more than " +
                          std::to_string(kAeMaxPartners<Dim>) + " force-carrying contacts (kAeMaxPartners)");
+  }
+
+  template <class Visit>
+  void for_each_view(Visit&& visit) const {
+    const auto& e = events_;
+    visit("counters", e.counters);
+    visit("active_list", e.active_list);
+    visit("finished_list", e.finished_list);
+    visit("free_list", e.free_list);
+    visit("id", e.id);
+    visit("first_step", e.first_step);
+    visit("last_crack_step", e.last_crack_step);
+    visit("peak_step", e.peak_step);
+    visit("first_time", e.first_time);
+    visit("peak_time", e.peak_time);
+    visit("window_steps", e.window_steps);
+    visit("position_sum", e.position_sum);
+    visit("tension_cracks", e.tension_cracks);
+    visit("shear_cracks", e.shear_cracks);
+    visit("source_count", e.source_count);
+    visit("source", e.source);
+    visit("partner_count", e.partner_count);
+    visit("partner", e.partner);
+    visit("reference_force", e.reference_force);
+    visit("best_tensor", e.best_tensor);
+    visit("best_m0", e.best_m0);
   }
 
   AeParams params_;

@@ -34,7 +34,7 @@ struct FlatJointLaw {
   int rings = 2, sectors = 4;        // 3D: Nr x Nalpha
   bool twist = false;                // resist twist (3D), else PFC's bend-only kinematics
   double separation_gap = 0.0;       // m: a joint whose surfaces are further apart is torn off and deleted (0: never)
-  int element_count(int dimension) const { return dimension == 2 ? elements : rings * sectors; }
+  KOKKOS_INLINE_FUNCTION int element_count(int dimension) const { return dimension == 2 ? elements : rings * sectors; }
 };
 
 enum CrackType : int { kTensionCrack = 1, kShearCrack = 2 };

@@ -102,6 +102,16 @@ class NeighborSearch {
   double range() const { return range_; }
   int rebuilds() const { return rebuilds_; }
 
+  // The skin criterion's reference (positions and radii at the last build): a checkpoint keeps
+  // it, so that a restarted run rebuilds the list at the same steps as an uninterrupted one.
+  const typename Particles<Dim>::Vectors& positions_at_build() const { return x_at_build_; }
+  const Kokkos::View<double*>& radii_at_build() const { return r_at_build_; }
+  void restore(const typename Particles<Dim>::Vectors& x0, const Kokkos::View<double*>& r0, int rebuilds) {
+    x_at_build_ = x0;
+    r_at_build_ = r0;
+    rebuilds_ = rebuilds;
+  }
+
   // Rebuilds the list when needed; returns true when it did (history was then remapped through
   // contacts.previous_index by the caller's models).
   bool update_if_needed(const Particles<Dim>& p, ContactStore<Dim>& contacts) {
@@ -169,8 +179,8 @@ class NeighborSearch {
     Kokkos::parallel_for("bin_particles", n, KOKKOS_LAMBDA(int i) {
       const int a = detail::cell_coordinate<Dim>(x(i, 0), lo0, cell_size, c0);
       const int b = detail::cell_coordinate<Dim>(x(i, 1), lo1, cell_size, c1);
-      int c = 0;
-      if constexpr (Dim == 3) c = detail::cell_coordinate<Dim>(x(i, 2), lo2, cell_size, c2);
+      // A plain conditional: nvcc does not let a device lambda capture lo2, c2 first inside if constexpr.
+      const int c = Dim == 3 ? detail::cell_coordinate<Dim>(x(i, Dim - 1), lo2, cell_size, c2) : 0;
       const int cell = a + c0 * (b + c1 * c);
       cell_of(i) = cell;
       Kokkos::atomic_fetch_add(&cell_count(cell), 1);
@@ -217,7 +227,8 @@ class NeighborSearch {
     Kokkos::deep_copy(r_at_build_, p.radius);
   }
 
- private:
+  // Steps of build(). Public only because nvcc does not allow device lambdas in private member
+  // functions.
   // previous_index(c) = position of the same pair in the old list, or -1.
   static void match_previous(ContactStore<Dim>& contacts, const Kokkos::View<int*>& row_start,
                              const Kokkos::View<int*>& second, int n) {
@@ -267,6 +278,7 @@ class NeighborSearch {
     contacts.particle_entries = entries;
   }
 
+ private:
   double skin_;
   double range_;
   int rebuilds_ = 0;

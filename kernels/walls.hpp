@@ -32,16 +32,20 @@ struct WallSet {
   Wall<Dim> wall[kMaxWalls];
 };
 
-// Columns of the per-particle partial sums (one row per particle and wall).
+// Columns of the per-particle partial sums (one row per particle and wall). Enumerators, not
+// static constexpr members: View indices bind by reference, and nvcc has no device definition of
+// a static member.
 template <int Dim>
 struct WallColumn {
-  static constexpr int kForce = 0;            // force on the particle, Dim components, N
-  static constexpr int kNormalForce = Dim;    // its component along the wall normal, N
-  static constexpr int kStiffness = Dim + 1;  // kn of the contact, N/m
-  static constexpr int kElastic = Dim + 2;    // J stored
-  static constexpr int kDissipated = Dim + 3; // J lost this step
-  static constexpr int kPower = Dim + 4;      // force . wall surface velocity, W
-  static constexpr int kCount = Dim + 5;
+  enum : int {
+    kForce = 0,             // force on the particle, Dim components, N
+    kNormalForce = Dim,     // its component along the wall normal, N
+    kStiffness = Dim + 1,   // kn of the contact, N/m
+    kElastic = Dim + 2,     // J stored
+    kDissipated = Dim + 3,  // J lost this step
+    kPower = Dim + 4,       // force . wall surface velocity, W
+    kCount = Dim + 5
+  };
 };
 
 // Geometry of a particle against a wall: n from the wall to the particle, gap, contact point,

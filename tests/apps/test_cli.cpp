@@ -117,6 +117,8 @@ TEST_CASE("every scene shipped in scenes/ is valid", "[cli][scenes]") {
   int checked = 0;
   for (const auto& entry : fs::recursive_directory_iterator(std::string(FJDEM_SOURCE_DIR) + "/scenes")) {
     if (entry.path().extension() != ".toml") continue;
+    // calibrate_*.toml are targets files for `fjdem calibrate`, not scenes.
+    if (entry.path().filename().string().rfind("calibrate_", 0) == 0) continue;
     INFO(entry.path().string());
     const auto r = run("check " + entry.path().string());
     CHECK(r.code == 0);

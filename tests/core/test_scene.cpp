@@ -160,7 +160,7 @@ TEST_CASE("an out-of-range value is reported with key, line, value and allowed r
   CHECK(error_of("[time]\ndt = nan\n") ==
         "scene.toml:2: time.dt = nan: must be a number >= 0 (s)");
   CHECK(error_of("[loading]\nmode = \"biaxial\"\n") ==
-        "scene.toml:2: loading.mode = \"biaxial\": must be one of none|uniaxial|triaxial");
+        "scene.toml:2: loading.mode = \"biaxial\": must be one of none|uniaxial|triaxial|brazilian");
   CHECK(error_of("[output]\nfile = \"\"\n") ==
         "scene.toml:2: output.file = \"\": must be a non-empty string");
   CHECK_THAT(error_of("[output]\nsample_interval = 3000000000\n"),
@@ -257,7 +257,9 @@ mode = "uniaxial"
     INFO(key);
     CHECK(n == 1);
   }
-  CHECK(resolved.size() == 55 + 3 + 9);  // every key of scene.hpp (+ 3 of [fabric], 9 of [acoustic_emission])
+  // every key of scene.hpp: 55 of the core, 3 of [fabric], 9 of [acoustic_emission], 16 of [membrane],
+  // [dic] and loading.lateral, 3 of [checkpoint], 2 of [faults]
+  CHECK(resolved.size() == 55 + 3 + 9 + 16 + 3 + 2);
   for (const char* key : {"title", "dimension", "seed", "specimen.shape", "specimen.load_from",
                           "material.radius_multiplier", "damping.viscous", "time.gravity",
                           "walls.lateral_friction", "loading.quasi_static_limit",

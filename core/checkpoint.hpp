@@ -1,0 +1,303 @@
+// Checkpoints: the whole state of a run in one HDF5 file (docs/checkpoint.md), so that
+// `fjdem run SCENE --restart FILE` goes on as if the run had never stopped (bit for bit on one
+// backend). Each part of a run saves its own group through CheckpointWriter and reads it back
+// through CheckpointReader; an optional part (acoustic emission, fabric, membrane) joins by
+// offering
+//     void save_checkpoint(CheckpointWriter&) const;
+//     void load_checkpoint(CheckpointReader&);
+// and Simulation / LaboratoryTest call them inside a group of the part's name.
+//
+// Safety: a checkpoint is written to FILE.tmp in the same folder, sealed with a checksum of
+// every byte (in the HDF5 user block at the start of the file), flushed to disk with fsync and
+// renamed over FILE; a kill at any moment leaves the previous checkpoint whole. The reader
+// verifies the seal before HDF5 touches the file, so a truncated or damaged checkpoint is refused
+// with an InputError naming the file and what is wrong.
+//
+// Also here: the SIGINT/SIGTERM flag the time loops poll, and the check that the run's files can
+// be written before any step runs.
+#pragma once
+#include <Kokkos_Core.hpp>
+#include <csignal>
+#include <cstdint>
+#include <cstring>
+#include <map>
+#include <memory>
+#include <stdexcept>
+#include <string>
+#include <type_traits>
+#include <vector>
+
+namespace fjdem {
+
+namespace detail {
+
+enum class Element : int { kFloat64 = 0, kInt32 = 1, kInt64 = 2, kUInt64 = 3, kUInt8 = 4 };
+
+template <class T>
+struct AlwaysFalse : std::false_type {};
+
+template <class T>
+constexpr Element element_of() {
+  using U = std::remove_cv_t<T>;
+  if constexpr (std::is_same_v<U, double>) return Element::kFloat64;
+  else if constexpr (std::is_integral_v<U> && std::is_signed_v<U> && sizeof(U) == 4) return Element::kInt32;
+  else if constexpr (std::is_integral_v<U> && std::is_signed_v<U> && sizeof(U) == 8) return Element::kInt64;
+  else if constexpr (std::is_integral_v<U> && !std::is_signed_v<U> && sizeof(U) == 8) return Element::kUInt64;
+  else if constexpr (std::is_same_v<U, unsigned char>) return Element::kUInt8;
+  else static_assert(AlwaysFalse<U>::value, "checkpoint arrays hold double, int32, int64, uint64 or bytes");
+}
+
+// Copies a host View of rank 0..3, whatever its layout, to row-major order.
+template <class HostView, class T>
+void to_row_major(const HostView& h, T* out) {
+  constexpr int rank = static_cast<int>(HostView::rank);
+  if constexpr (rank == 0) {
+    out[0] = h();
+  } else if constexpr (rank == 1) {
+    for (size_t i = 0; i < h.extent(0); ++i) out[i] = h(i);
+  } else if constexpr (rank == 2) {
+    for (size_t i = 0; i < h.extent(0); ++i)
+      for (size_t j = 0; j < h.extent(1); ++j) *out++ = h(i, j);
+  } else {
+    static_assert(rank == 3, "checkpoint Views have rank 0 to 3");
+    for (size_t i = 0; i < h.extent(0); ++i)
+      for (size_t j = 0; j < h.extent(1); ++j)
+        for (size_t k = 0; k < h.extent(2); ++k) *out++ = h(i, j, k);
+  }
+}
+
+template <class HostView, class T>
+void from_row_major(const T* in, const HostView& h) {
+  constexpr int rank = static_cast<int>(HostView::rank);
+  if constexpr (rank == 0) {
+    h() = in[0];
+  } else if constexpr (rank == 1) {
+    for (size_t i = 0; i < h.extent(0); ++i) h(i) = in[i];
+  } else if constexpr (rank == 2) {
+    for (size_t i = 0; i < h.extent(0); ++i)
+      for (size_t j = 0; j < h.extent(1); ++j) h(i, j) = *in++;
+  } else {
+    for (size_t i = 0; i < h.extent(0); ++i)
+      for (size_t j = 0; j < h.extent(1); ++j)
+        for (size_t k = 0; k < h.extent(2); ++k) h(i, j, k) = *in++;
+  }
+}
+
+template <class View>
+std::vector<std::uint64_t> extents_of(const View& v) {
+  std::vector<std::uint64_t> dims;
+  for (int r = 0; r < static_cast<int>(View::rank); ++r) dims.push_back(v.extent(r));
+  return dims;
+}
+
+}  // namespace detail
+
+// Writes one checkpoint. Nothing appears under `path` until commit(); a writer destroyed before
+// it removes its temporary file.
+class CheckpointWriter {
+ public:
+  explicit CheckpointWriter(const std::string& path);
+  ~CheckpointWriter();
+  CheckpointWriter(const CheckpointWriter&) = delete;
+  CheckpointWriter& operator=(const CheckpointWriter&) = delete;
+
+  // The current group becomes a new subgroup `name` until the returned guard goes.
+  class Group {
+   public:
+    explicit Group(CheckpointWriter& w) : w_(&w) {}
+    Group(Group&& other) noexcept : w_(other.w_) { other.w_ = nullptr; }
+    Group(const Group&) = delete;
+    ~Group() { if (w_) w_->leave(); }
+   private:
+    CheckpointWriter* w_;
+  };
+  [[nodiscard]] Group group(const std::string& name) {
+    enter(name);
+    return Group(*this);
+  }
+
+  // Scalars (attributes of the current group).
+  void value(const std::string& name, double v);
+  void value(const std::string& name, const std::string& v);
+  void value(const std::string& name, const char* v) { value(name, std::string(v)); }
+  void value(const std::string& name, bool v) { integer(name, v ? 1 : 0); }
+  template <class T, std::enable_if_t<std::is_integral_v<T>, int> = 0>
+  void value(const std::string& name, T v) {
+    integer(name, static_cast<std::int64_t>(v));
+  }
+
+  // A View of rank 0..3 (any memory space), as a dataset of its shape: one copy to the host.
+  template <class View>
+  void view(const std::string& name, const View& v) {
+    using T = typename View::non_const_value_type;
+    auto host = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), v);
+    std::vector<T> flat(host.size());
+    if (!flat.empty()) detail::to_row_major(host, flat.data());
+    array(name, detail::element_of<T>(), detail::extents_of(v), flat.data());
+  }
+  template <class T>
+  void vector(const std::string& name, const std::vector<T>& values) {
+    array(name, detail::element_of<T>(), std::vector<std::uint64_t>{values.size()}, values.data());
+  }
+  // Plain structs (no pointers), stored as bytes with their size: for state that only this
+  // build reads back (a checkpoint is not an archive format).
+  template <class T>
+  void records(const std::string& name, const std::vector<T>& values) {
+    static_assert(std::is_trivially_copyable_v<T>, "records are plain structs");
+    array(name, detail::Element::kUInt8, std::vector<std::uint64_t>{values.size(), sizeof(T)}, values.data());
+  }
+  void strings(const std::string& name, const std::vector<std::string>& values);
+
+  // Closes the file, seals it, fsyncs it and renames it to the checkpoint's path.
+  void commit();
+  // Bytes of the committed file.
+  std::uint64_t bytes() const;
+
+ private:
+  void enter(const std::string& name);
+  void leave();
+  void integer(const std::string& name, std::int64_t v);
+  void array(const std::string& name, detail::Element element, const std::vector<std::uint64_t>& dims,
+             const void* data);
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+// Reads one checkpoint; every failure is an InputError naming the file and the missing or
+// malformed object.
+class CheckpointReader {
+ public:
+  // Verifies the seal (size and checksum) and opens the file.
+  explicit CheckpointReader(const std::string& path);
+  ~CheckpointReader();
+  CheckpointReader(const CheckpointReader&) = delete;
+  CheckpointReader& operator=(const CheckpointReader&) = delete;
+
+  class Group {
+   public:
+    explicit Group(CheckpointReader& r) : r_(&r) {}
+    Group(Group&& other) noexcept : r_(other.r_) { other.r_ = nullptr; }
+    Group(const Group&) = delete;
+    ~Group() { if (r_) r_->leave(); }
+   private:
+    CheckpointReader* r_;
+  };
+  [[nodiscard]] Group group(const std::string& name) {
+    enter(name);
+    return Group(*this);
+  }
+  bool has_group(const std::string& name) const;
+
+  double real(const std::string& name) const;
+  std::int64_t integer(const std::string& name) const;
+  std::string text(const std::string& name) const;
+  bool flag(const std::string& name) const { return integer(name) != 0; }
+
+  // The shape of a dataset.
+  std::vector<std::uint64_t> shape(const std::string& name) const;
+
+  // Fills an existing View, whose shape must be the saved one: one copy to the device.
+  template <class View>
+  void view_into(const std::string& name, const View& v) const {
+    using T = typename View::non_const_value_type;
+    require_shape(name, detail::extents_of(v));
+    std::vector<T> flat(v.size());
+    array(name, detail::element_of<T>(), flat.data());
+    auto host = Kokkos::create_mirror_view(v);
+    if (!flat.empty()) detail::from_row_major(flat.data(), host);
+    Kokkos::deep_copy(v, host);
+  }
+  // A new View of the saved shape (static extents must agree), filled.
+  template <class View>
+  View view(const std::string& name, const std::string& label) const {
+    const auto dims = shape(name);
+    constexpr int rank = static_cast<int>(View::rank), dynamic = static_cast<int>(View::rank_dynamic);
+    if (static_cast<int>(dims.size()) != rank) wrong_rank(name, rank);
+    View v;
+    if constexpr (dynamic == 0) v = View(label);
+    else if constexpr (dynamic == 1) v = View(label, dims[0]);
+    else if constexpr (dynamic == 2) v = View(label, dims[0], dims[1]);
+    else v = View(label, dims[0], dims[1], dims[2]);
+    view_into(name, v);
+    return v;
+  }
+  template <class T>
+  std::vector<T> vector(const std::string& name) const {
+    const auto dims = shape(name);
+    if (dims.size() != 1) wrong_rank(name, 1);
+    std::vector<T> values(dims[0]);
+    array(name, detail::element_of<T>(), values.data());
+    return values;
+  }
+  template <class T>
+  std::vector<T> records(const std::string& name) const {
+    static_assert(std::is_trivially_copyable_v<T>, "records are plain structs");
+    const auto dims = shape(name);
+    if (dims.size() != 2 || dims[1] != sizeof(T)) wrong_record(name, sizeof(T));
+    std::vector<T> values(dims[0]);
+    array(name, detail::Element::kUInt8, values.data());
+    return values;
+  }
+  std::vector<std::string> strings(const std::string& name) const;
+
+  const std::string& path() const;
+  // An InputError "checkpoint "FILE": what".
+  [[noreturn]] void fail(const std::string& what) const;
+
+ private:
+  void enter(const std::string& name);
+  void leave();
+  void require_shape(const std::string& name, const std::vector<std::uint64_t>& expected) const;
+  [[noreturn]] void wrong_rank(const std::string& name, int rank) const;
+  [[noreturn]] void wrong_record(const std::string& name, std::size_t bytes) const;
+  void array(const std::string& name, detail::Element element, void* out) const;
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+// Does an optional part offer save_checkpoint / load_checkpoint (see the top of this file)?
+template <class Part, class = void>
+struct SavesCheckpoint : std::false_type {};
+template <class Part>
+struct SavesCheckpoint<Part, std::void_t<decltype(std::declval<const Part&>().save_checkpoint(
+                                             std::declval<CheckpointWriter&>())),
+                                         decltype(std::declval<Part&>().load_checkpoint(
+                                             std::declval<CheckpointReader&>()))>> : std::true_type {};
+
+// Seals a checkpoint file in place (size and checksum of its bytes, written into its user
+// block). The writer does this itself; tests use it to build a deliberately faulty checkpoint.
+void seal_checkpoint(const std::string& path);
+
+// The default checkpoint beside an output file: RUN.h5 -> RUN.ckpt.h5.
+std::string default_checkpoint_path(const std::string& output_path);
+
+// ---- Signals ---------------------------------------------------------------------------------
+
+// SIGINT and SIGTERM only set a flag while this object lives (async-signal-safe); the time loops
+// poll stop_signal() every step, write a checkpoint and stop. A second signal of the same kind
+// ends the process at once.
+class StopSignals {
+ public:
+  StopSignals();
+  ~StopSignals();
+  StopSignals(const StopSignals&) = delete;
+  StopSignals& operator=(const StopSignals&) = delete;
+};
+
+// The signal that asked the run to stop (SIGINT, SIGTERM), or 0.
+int stop_signal();
+
+// A run stopped by a signal after writing its checkpoint. The command line exits with
+// 128 + signal (130 for SIGINT, 143 for SIGTERM).
+struct Interrupted : std::runtime_error {
+  Interrupted(const std::string& what, int signal_number) : std::runtime_error(what), signal(signal_number) {}
+  int signal;
+};
+
+// ---- Files of a run --------------------------------------------------------------------------
+
+// Before any step runs: the folder of `path` exists, a file can be created in it, and its file
+// system has `bytes_needed` bytes free. Throws InputError naming `key` and the path otherwise.
+void check_writable(const std::string& key, const std::string& path, std::uint64_t bytes_needed);
+
+}  // namespace fjdem

@@ -1,0 +1,301 @@
+#include "dic.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+#include "core/errors.hpp"
+#include "membrane.hpp"
+#include "membrane_coupling.hpp"
+
+namespace fjdem {
+
+DicScalar dic_scalar_named(const std::string& name) {
+  if (name == "axial") return DicScalar::kAxial;
+  if (name == "hoop" || name == "lateral") return DicScalar::kHoop;
+  if (name == "max_shear") return DicScalar::kMaxShear;
+  if (name == "equivalent") return DicScalar::kEquivalent;
+  throw InputError("dic.scalar = \"" + name + "\": must be one of axial|hoop|lateral|max_shear|equivalent");
+}
+
+namespace {
+
+// Horizontal part of the outward normal at each point (area-weighted over its triangles).
+std::vector<Eigen::Vector3d> horizontal_normals(const DicSurface& s) {
+  std::vector<Eigen::Vector3d> n(s.reference.size(), Eigen::Vector3d::Zero());
+  for (const auto& t : s.triangles) {
+    const Eigen::Vector3d area = (s.reference[t[1]] - s.reference[t[0]]).cross(s.reference[t[2]] - s.reference[t[0]]);
+    for (int a : t) n[a] += area;
+  }
+  for (auto& v : n) {
+    v.z() = 0.0;
+    if (v.norm() > 0) v.normalize();
+  }
+  return n;
+}
+
+int intervals(double length, double spacing) {
+  return std::max(1, static_cast<int>(std::lround(length / spacing)));
+}
+
+}  // namespace
+
+DicSurface planar_dic_grid(double width, double height, double spacing) {
+  if (!(spacing > 0) || spacing >= std::min(width, height))
+    throw InputError("dic.spacing must be > 0 and below the specimen's width and height");
+  const int nx = intervals(width - spacing, spacing), ny = intervals(height - spacing, spacing);
+  DicSurface s;
+  for (int j = 0; j <= ny; ++j)
+    for (int i = 0; i <= nx; ++i) {
+      s.reference.emplace_back(0.5 * spacing + (width - spacing) * i / nx, 0.0,
+                               0.5 * spacing + (height - spacing) * j / ny);
+      s.horizontal.push_back(Eigen::Vector3d::UnitX());
+    }
+  for (int j = 0; j < ny; ++j)
+    for (int i = 0; i < nx; ++i) {
+      const int a = j * (nx + 1) + i, b = a + 1, c = b + nx + 1, d = a + nx + 1;
+      s.triangles.push_back({a, b, c});
+      s.triangles.push_back({a, c, d});
+    }
+  return s;
+}
+
+DicSurface lateral_dic_grid(const std::string& shape, double width, double depth, double height, double spacing) {
+  const MembraneMesh<3> mesh = lateral_membrane_mesh<3>(shape, width, depth, height, spacing);
+  DicSurface s;
+  const Eigen::Vector3d axis(0.5 * width, 0.5 * width, 0.0);
+  for (int a = 0; a < mesh.nodes(); ++a) {
+    Eigen::Vector3d x = mesh.reference.col(a);
+    if (shape == "cylinder") {  // on the surface itself, not at the facets' outer corners
+      Eigen::Vector3d rho = x - axis;
+      rho.z() = 0.0;
+      x = axis + rho.normalized() * (0.5 * width) + Eigen::Vector3d(0, 0, x.z());
+    }
+    s.reference.push_back(x);
+  }
+  for (const auto& e : mesh.elements) s.triangles.push_back({e[0], e[1], e[2]});
+  s.horizontal = horizontal_normals(s);
+  return s;
+}
+
+Eigen::Vector3d dic_triangle_strain(const std::array<Eigen::Vector3d, 3>& reference,
+                                    const std::array<Eigen::Vector3d, 3>& current) {
+  return triangle_green_lagrange(reference, current);
+}
+
+double dic_strain_scalar(const Eigen::Vector3d& E, DicScalar scalar) {
+  switch (scalar) {
+    case DicScalar::kAxial: return E(1);
+    case DicScalar::kHoop: return E(0);
+    case DicScalar::kMaxShear: return std::sqrt(0.25 * (E(0) - E(1)) * (E(0) - E(1)) + E(2) * E(2));
+    case DicScalar::kEquivalent: return std::sqrt(2.0 / 3.0 * (E(0) * E(0) + E(1) * E(1) + 2.0 * E(2) * E(2)));
+  }
+  return 0.0;
+}
+
+double sample_standard_deviation(const std::vector<double>& values) {
+  const std::size_t n = values.size();
+  if (n < 2) return 0.0;
+  double mean = 0.0;
+  for (double v : values) mean += v;
+  mean /= n;
+  double sum = 0.0;
+  for (double v : values) sum += (v - mean) * (v - mean);
+  return std::sqrt(sum / (n - 1));
+}
+
+DicField evaluate_dic(const DicSurface& s, const std::vector<Eigen::Vector3d>& current, DicScalar scalar) {
+  const std::size_t n = s.reference.size();
+  DicField f;
+  f.displacement.resize(n);
+  f.horizontal_displacement.resize(n);
+  for (std::size_t a = 0; a < n; ++a) {
+    f.displacement[a] = current[a] - s.reference[a];
+    f.horizontal_displacement[a] = f.displacement[a].dot(s.horizontal[a]);
+  }
+  f.nodal_strain.assign(n, Eigen::Vector3d::Zero());
+  std::vector<double> area(n, 0.0);
+  for (const auto& t : s.triangles) {
+    const std::array<Eigen::Vector3d, 3> X = {s.reference[t[0]], s.reference[t[1]], s.reference[t[2]]};
+    const std::array<Eigen::Vector3d, 3> x = {current[t[0]], current[t[1]], current[t[2]]};
+    const Eigen::Vector3d E = dic_triangle_strain(X, x);
+    f.element_strain.push_back(E);
+    const double A = 0.5 * (X[1] - X[0]).cross(X[2] - X[0]).norm();
+    for (int a : t) {
+      f.nodal_strain[a] += A * E;
+      area[a] += A;
+    }
+  }
+  f.scalar.resize(n);
+  for (std::size_t a = 0; a < n; ++a) {
+    if (area[a] > 0) f.nodal_strain[a] /= area[a];
+    f.scalar[a] = dic_strain_scalar(f.nodal_strain[a], scalar);
+    f.mean += f.scalar[a] / n;
+  }
+  f.deviation = sample_standard_deviation(f.scalar);
+  return f;
+}
+
+DicWindow dic_window(const DicSurface& s, const std::vector<Eigen::Vector3d>& particles, double window) {
+  DicWindow w;
+  const double sigma = 0.5 * window;
+  w.start.push_back(0);
+  for (const auto& point : s.reference) {
+    const std::size_t first = w.particle.size();
+    double total = 0.0, nearest = 1e300;
+    int nearest_particle = 0;
+    for (std::size_t i = 0; i < particles.size(); ++i) {
+      const double d2 = (particles[i] - point).squaredNorm();
+      if (d2 < nearest) {
+        nearest = d2;
+        nearest_particle = static_cast<int>(i);
+      }
+      if (d2 > window * window) continue;
+      const double weight = std::exp(-d2 / (2 * sigma * sigma));
+      w.particle.push_back(static_cast<int>(i));
+      w.weight.push_back(weight);
+      total += weight;
+    }
+    if (w.particle.size() == first) {
+      w.particle.push_back(nearest_particle);
+      w.weight.push_back(1.0);
+      total = 1.0;
+    }
+    for (std::size_t k = first; k < w.weight.size(); ++k) w.weight[k] /= total;
+    w.start.push_back(static_cast<int>(w.particle.size()));
+  }
+  return w;
+}
+
+namespace {
+
+// S at axial strain e, linearly between the samples around it (the series grows in strain).
+double deviation_at(const std::vector<DicSample>& series, double e) {
+  if (e <= series.front().axial_strain) return series.front().deviation;
+  for (std::size_t k = 1; k < series.size(); ++k)
+    if (e <= series[k].axial_strain) {
+      const auto& a = series[k - 1];
+      const auto& b = series[k];
+      const double span = b.axial_strain - a.axial_strain;
+      return span > 0 ? a.deviation + (b.deviation - a.deviation) * (e - a.axial_strain) / span : b.deviation;
+    }
+  return series.back().deviation;
+}
+
+}  // namespace
+
+std::vector<DicStageCheck> check_stages_against_dic(const CurveAnalysis& curve, const std::vector<DicSample>& series) {
+  std::vector<DicStageCheck> out;
+  if (!curve.valid || series.size() < 2) return out;
+  for (const auto& stage : curve.stages) {
+    DicStageCheck c;
+    c.name = stage.name;
+    c.strain_from = stage.strain_from;
+    c.strain_to = stage.strain_to;
+    c.deviation_from = deviation_at(series, stage.strain_from);
+    c.deviation_to = deviation_at(series, stage.strain_to);
+    const double span = c.strain_to - c.strain_from;
+    if (span > 0) {
+      c.growth_rate = (c.deviation_to - c.deviation_from) / span;
+      if (c.deviation_from > 0 && c.deviation_to > 0) c.log_growth_rate = std::log(c.deviation_to / c.deviation_from) / span;
+    }
+    double best = 1e300;
+    for (std::size_t k = 0; k < series.size(); ++k)
+      if (std::fabs(series[k].axial_strain - c.strain_to) < best) {
+        best = std::fabs(series[k].axial_strain - c.strain_to);
+        c.sample_to = static_cast<int>(k);
+      }
+    out.push_back(c);
+  }
+  return out;
+}
+
+template <int Dim>
+VirtualDic<Dim>::VirtualDic(const DicParams& params, const SpecimenData& sp, const MembraneCoupling<Dim>* membrane)
+    : scalar_(dic_scalar_named(params.scalar)) {
+  double mean_radius = 0.0;
+  for (double r : sp.radius) mean_radius += r / sp.radius.size();
+  const double spacing = params.spacing > 0 ? params.spacing : 6.0 * mean_radius;
+  window_ = params.window > 0 ? params.window : spacing;
+  if constexpr (Dim == 3) {
+    if (membrane != nullptr) {
+      membrane_ = membrane;
+      for (const auto& e : membrane->membrane().mesh().elements) surface_.triangles.push_back({e[0], e[1], e[2]});
+      surface_.reference = membrane_positions();
+      surface_.horizontal = horizontal_normals(surface_);
+      current_ = surface_.reference;
+      return;
+    }
+  }
+  if (Dim == 2) {
+    surface_ = planar_dic_grid(sp.width, sp.height, spacing);
+  } else {
+    surface_ = lateral_dic_grid(sp.shape, sp.width, sp.depth, sp.height, spacing);
+  }
+  current_ = surface_.reference;
+}
+
+template <int Dim>
+std::vector<Eigen::Vector3d> VirtualDic<Dim>::membrane_positions() const {
+  std::vector<Eigen::Vector3d> out;
+  const auto& x = membrane_->membrane().x();
+  for (int a = 0; a < x.cols(); ++a) {
+    Eigen::Vector3d p = Eigen::Vector3d::Zero();
+    for (int k = 0; k < Dim; ++k) p(k) = x(k, a);
+    out.push_back(p);
+  }
+  return out;
+}
+
+template <int Dim>
+std::vector<Eigen::Vector3d> VirtualDic<Dim>::particle_positions(const Particles<Dim>& p) {
+  auto x = Kokkos::create_mirror_view(p.x);
+  Kokkos::deep_copy(x, p.x);  // one device->host copy per DIC evaluation (grid DIC only)
+  ++particle_copies_;
+  std::vector<Eigen::Vector3d> out(p.count);
+  for (int i = 0; i < p.count; ++i)
+    out[i] = Dim == 3 ? Eigen::Vector3d(x(i, 0), x(i, 1), x(i, Dim - 1)) : Eigen::Vector3d(x(i, 0), 0.0, x(i, Dim - 1));
+  return out;
+}
+
+template <int Dim>
+void VirtualDic<Dim>::set_reference(const Particles<Dim>& p) {
+  if (membrane_) {
+    surface_.reference = membrane_positions();
+    surface_.horizontal = horizontal_normals(surface_);
+  } else {
+    particles_reference_ = particle_positions(p);
+    weights_ = dic_window(surface_, particles_reference_, window_);
+    // Each point sits at its window's weighted centroid, so that a homogeneous deformation of the
+    // particles moves the points homogeneously (the DIC's patch test).
+    for (std::size_t a = 0; a < surface_.reference.size(); ++a) {
+      Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
+      for (int k = weights_.start[a]; k < weights_.start[a + 1]; ++k)
+        centroid += weights_.weight[k] * particles_reference_[weights_.particle[k]];
+      surface_.reference[a] = centroid;
+    }
+  }
+  current_ = surface_.reference;
+}
+
+template <int Dim>
+DicField VirtualDic<Dim>::evaluate(const Particles<Dim>& p) {
+  if (membrane_) {
+    current_ = membrane_positions();
+  } else {
+    const auto x = particle_positions(p);
+    for (std::size_t a = 0; a < surface_.reference.size(); ++a) {
+      Eigen::Vector3d u = Eigen::Vector3d::Zero();
+      for (int k = weights_.start[a]; k < weights_.start[a + 1]; ++k) {
+        const int i = weights_.particle[k];
+        u += weights_.weight[k] * (x[i] - particles_reference_[i]);
+      }
+      current_[a] = surface_.reference[a] + u;
+    }
+  }
+  return evaluate_dic(surface_, current_, scalar_);
+}
+
+template class VirtualDic<2>;
+template class VirtualDic<3>;
+
+}  // namespace fjdem

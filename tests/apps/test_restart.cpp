@@ -1,0 +1,248 @@
+// Checkpoint, restart and faults, driving the fjdem binary as a user (or a batch system) would:
+// kill -9 mid-way and restart, SIGTERM, damaged checkpoints, a NaN planted in a checkpoint,
+// unwritable output paths.
+#include <catch2/catch.hpp>
+
+#include <hdf5.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <limits>
+#include <sstream>
+#include <string>
+#include <thread>
+
+#include "core/checkpoint.hpp"
+#include "tests/support.hpp"
+
+namespace fs = std::filesystem;
+using fjdem::testing::read_column;
+using fjdem::testing::run_command;
+
+namespace {
+
+const std::string kScene = std::string(FJDEM_SOURCE_DIR) + "/scenes/tests/small_bonded_2d.toml";
+
+// A short loading of the small bonded specimen: its first cracks form after 0.13 % axial
+// strain, so 0.3 % gives a few thousand steps with cracks, in about a second.
+std::string loading(const fs::path& specimen) {
+  return " --quiet --set specimen.load_from='\"" + specimen.string() + "\"' --set loading.max_axial_strain=0.003";
+}
+
+// The small specimen, packed once per test with shortened packing stages.
+fs::path packed_specimen(const std::string& name) {
+  const fs::path out = fjdem::testing::scratch(name);
+  const auto r = run_command(std::string(FJDEM_BINARY) + " pack " + kScene + " --quiet --output " + out.string() +
+                             " --set specimen.expansion_steps=1000 --set specimen.max_relax_steps=6000");
+  REQUIRE(r.code == 0);
+  return out;
+}
+
+fjdem::testing::CommandResult fjdem_run(const std::string& args) {
+  return run_command(std::string(FJDEM_BINARY) + " run " + kScene + " " + args);
+}
+
+// fjdem started in the background (exec'd, so that the pid is fjdem's own).
+struct Background {
+  pid_t pid = -1;
+  fs::path log;
+  explicit Background(const std::string& args) : log(fjdem::testing::scratch("background.log")) {
+    const std::string command = "exec " + std::string(FJDEM_BINARY) + " run " + kScene + " " + args + " > " +
+                                log.string() + " 2>&1";
+    pid = fork();
+    if (pid == 0) {
+      execl("/bin/sh", "sh", "-c", command.c_str(), static_cast<char*>(nullptr));
+      _exit(127);
+    }
+  }
+  int wait_status() {
+    int status = 0;
+    waitpid(pid, &status, 0);
+    return status;
+  }
+  std::string output() const {
+    std::ifstream in(log);
+    std::stringstream text;
+    text << in.rdbuf();
+    return text.str();
+  }
+};
+
+bool wait_for(const fs::path& path, double seconds) {
+  const auto until = std::chrono::steady_clock::now() + std::chrono::duration<double>(seconds);
+  while (!fs::exists(path)) {
+    if (std::chrono::steady_clock::now() > until) return false;
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  return true;
+}
+
+// Every column of the tables that carry results, and the particle frames, equal to the bit.
+void require_same_results(const fs::path& a, const fs::path& b) {
+  for (const std::string& column : {"step", "time", "axial_strain", "lateral_strain", "axial_stress",
+                                    "deviator_stress", "bonds_intact", "tension_cracks", "kinetic_energy",
+                                    "elastic_energy", "damping_dissipation", "wall_work", "unbalanced_ratio"}) {
+    INFO("time_series/" << column);
+    const auto left = read_column(a.string(), "/time_series/" + column);
+    REQUIRE(left.size() > 10);
+    CHECK(left == read_column(b.string(), "/time_series/" + column));
+  }
+  for (const std::string& column : {"step", "type", "x", "y", "first", "second", "element"}) {
+    INFO("cracks/" << column);
+    CHECK(read_column(a.string(), "/cracks/" + column) == read_column(b.string(), "/cracks/" + column));
+  }
+  CHECK(read_column(a.string(), "/frames/time") == read_column(b.string(), "/frames/time"));
+}
+
+// A double written into a dataset of a file, in place.
+void plant(const fs::path& file, const std::string& dataset, hsize_t row, hsize_t column, double value) {
+  const hid_t f = H5Fopen(file.string().c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+  REQUIRE(f >= 0);
+  const hid_t set = H5Dopen2(f, dataset.c_str(), H5P_DEFAULT);
+  REQUIRE(set >= 0);
+  const hid_t space = H5Dget_space(set);
+  const hsize_t start[2] = {row, column}, count[2] = {1, 1};
+  H5Sselect_hyperslab(space, H5S_SELECT_SET, start, nullptr, count, nullptr);
+  const hid_t one = H5Screate_simple(2, count, nullptr);
+  REQUIRE(H5Dwrite(set, H5T_NATIVE_DOUBLE, one, space, H5P_DEFAULT, &value) >= 0);
+  H5Sclose(one);
+  H5Sclose(space);
+  H5Dclose(set);
+  H5Fclose(f);
+}
+
+bool opens_closed(const fs::path& file) {  // closed properly: a plain read-only open works
+  H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
+  const hid_t f = H5Fopen(file.string().c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
+  if (f < 0) return false;
+  H5Fclose(f);
+  return true;
+}
+
+}  // namespace
+
+TEST_CASE("a run killed with SIGKILL and restarted from its checkpoint gives the uninterrupted run's results to the "
+          "bit; SIGTERM checkpoints, closes the output and exits 143",
+          "[checkpoint][signals]") {
+  const fs::path specimen = packed_specimen("restart_specimen.h5");
+  const std::string args = loading(specimen);
+  const fs::path reference = fjdem::testing::scratch("uninterrupted.h5");
+  REQUIRE(fjdem_run(args + " --output " + reference.string()).code == 0);
+
+  {  // kill -9 mid-way
+    const fs::path out = fjdem::testing::scratch("killed.h5"), checkpoint = fjdem::testing::scratch("killed.ckpt.h5");
+    Background run(args + " --set checkpoint.interval_steps=400 --output " + out.string());
+    REQUIRE(wait_for(checkpoint, 120));
+    // Let it run on past the checkpoint: rows and frames written after it must be dropped.
+    std::this_thread::sleep_for(std::chrono::milliseconds(300));
+    kill(run.pid, SIGKILL);
+    const int status = run.wait_status();
+    if (!(WIFSIGNALED(status) && WTERMSIG(status) == SIGKILL)) WARN("the run ended before the kill: " << run.output());
+    const auto r = fjdem_run(args + " --set checkpoint.interval_steps=400 --restart " + checkpoint.string());
+    INFO(r.output);
+    REQUIRE(r.code == 0);
+    CHECK_THAT(r.output, Catch::Contains("restarted from step"));
+    // Serial and OpenMP alike: the engine sums in a fixed order, so the restarted run takes the
+    // same steps with the same operations.
+    require_same_results(reference, out);
+  }
+
+  {  // SIGTERM
+    const fs::path out = fjdem::testing::scratch("terminated.h5"), checkpoint = fjdem::testing::scratch("terminated.ckpt.h5");
+    Background run(args + " --output " + out.string());
+    REQUIRE(wait_for(out, 120));  // created after the signal handlers are in place
+    std::this_thread::sleep_for(std::chrono::milliseconds(300));
+    kill(run.pid, SIGTERM);
+    const int status = run.wait_status();
+    const std::string said = run.output();
+    INFO(said);
+    if (WIFEXITED(status) && WEXITSTATUS(status) == 0) {
+      WARN("the run ended before SIGTERM came");
+    } else {
+      REQUIRE(WIFEXITED(status));
+      CHECK(WEXITSTATUS(status) == 143);
+      CHECK_THAT(said, Catch::Contains("stopped by SIGTERM at step") && Catch::Contains(checkpoint.string()));
+      CHECK(opens_closed(out));
+      CHECK(read_column(out.string(), "/frames/time").size() >= 1);  // the first frame at least
+      const auto r = fjdem_run(args + " --restart " + checkpoint.string());
+      INFO(r.output);
+      REQUIRE(r.code == 0);
+      require_same_results(reference, out);
+    }
+  }
+}
+
+TEST_CASE("damaged checkpoints are refused with exit 2; a NaN planted in one is reported with particle and step",
+          "[checkpoint][faults]") {
+  const fs::path specimen = packed_specimen("damaged_specimen.h5");
+  const fs::path out = fjdem::testing::scratch("damaged.h5"), checkpoint = fjdem::testing::scratch("damaged.ckpt.h5");
+  const std::string args = " --quiet --set specimen.load_from='\"" + specimen.string() +
+                           "\"' --set loading.max_axial_strain=0.0008 --set checkpoint.interval_steps=300";
+  REQUIRE(fjdem_run(args + " --output " + out.string()).code == 0);
+  REQUIRE(fs::exists(checkpoint));
+  const auto size = fs::file_size(checkpoint);
+  const fs::path copy = fjdem::testing::scratch("copy.ckpt.h5");
+
+  fs::copy_file(checkpoint, copy, fs::copy_options::overwrite_existing);
+  fs::resize_file(copy, size - 1000);
+  auto r = fjdem_run(args + " --restart " + copy.string());
+  CHECK(r.code == 2);
+  CHECK_THAT(r.output, Catch::Contains(copy.string()) && Catch::Contains("truncated"));
+
+  fs::copy_file(checkpoint, copy, fs::copy_options::overwrite_existing);
+  {
+    std::fstream f(copy, std::ios::in | std::ios::out | std::ios::binary);
+    f.seekp(static_cast<std::streamoff>(size / 2));
+    f.put('\x7f');
+  }
+  r = fjdem_run(args + " --restart " + copy.string());
+  CHECK(r.code == 2);
+  CHECK_THAT(r.output, Catch::Contains(copy.string()) && Catch::Contains("checksum mismatch"));
+
+  // A NaN position for particle 17, sealed again as if the writer had saved it.
+  fs::copy_file(checkpoint, copy, fs::copy_options::overwrite_existing);
+  plant(copy, "/simulation/particles/x", 17, 0, std::numeric_limits<double>::quiet_NaN());
+  fjdem::seal_checkpoint(copy.string());
+  r = fjdem_run(args + " --restart " + copy.string());
+  INFO(r.output);
+  CHECK(r.code == 2);
+  CHECK_THAT(r.output, Catch::Contains("particle 17") && Catch::Contains("position x is not finite") &&
+                           Catch::Contains("at step ") && Catch::Contains("the last checkpoint"));
+  // What a fault leaves: a readable output and the checkpoint it stopped after.
+  CHECK(opens_closed(out));
+  CHECK_NOTHROW(fjdem::CheckpointReader(checkpoint.string()));
+}
+
+TEST_CASE("an unwritable output or checkpoint path, or a full disk, exits 2 before any step, leaving no file",
+          "[faults][cli]") {
+  // The default 2D specimen (7,300 disks) packs for minutes: an answer within seconds comes from
+  // the check at the start.
+  const std::string scene = std::string(FJDEM_SOURCE_DIR) + "/scenes/ucs_2d_redbed.toml";
+  const fs::path folder = fjdem::testing::scratch("no_such_folder");
+  auto timed = [&](const std::string& args) {
+    const auto start = std::chrono::steady_clock::now();
+    auto r = run_command(std::string(FJDEM_BINARY) + " run " + scene + " --quiet " + args);
+    const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    CHECK(seconds < 30);
+    return r;
+  };
+  auto r = timed("--output " + (folder / "run.h5").string());
+  CHECK(r.code == 2);
+  CHECK_THAT(r.output, Catch::Contains(folder.string()) && Catch::Contains("does not exist"));
+
+  const fs::path out = fjdem::testing::scratch("unwritten.h5");
+  r = timed("--output " + out.string() + " --set checkpoint.file='\"" + (folder / "c.h5").string() + "\"'");
+  CHECK(r.code == 2);
+  CHECK_THAT(r.output, Catch::Contains("checkpoint.file") && Catch::Contains("does not exist"));
+  CHECK_FALSE(fs::exists(out));
+
+  // A frame every step of a loading at a crawl: petabytes, more than any disk has free.
+  r = timed("--output " + out.string() + " --set output.frame_interval=1 --set loading.platen_speed=1e-9");
+  CHECK(r.code == 2);
+  CHECK_THAT(r.output, Catch::Contains(out.string()) && Catch::Contains("MB are free"));
+  CHECK_FALSE(fs::exists(out));
+}
