@@ -17,7 +17,7 @@ if [ ! -f "$cache/kokkos-cuda/.complete" ]; then
   echo "prepare: no $cache/kokkos-cuda; run scripts/setup.sh on a machine with nvcc first" >&2
   exit 1
 fi
-cp -a "$cache/kokkos-cuda" "$carry/kokkos-cuda"
+cp -rL "$cache/kokkos-cuda" "$carry/kokkos-cuda"
 
 deps=$carry/deps
 mkdir -p "$deps/include/hdf5" "$deps/lib" "$deps/cmake"
