@@ -142,7 +142,7 @@ class TargetsReader {
   double number(const toml::table& t, const std::string& key, const std::string& full_key, double fallback,
                 bool (*ok)(double), const std::string& what) const {
     const toml::node* node = t.get(key);
-    return node ? number(*node, full_key, ok, what) : fallback;
+    return node ? number(node, full_key, ok, what) : fallback;
   }
 
   double number(const toml::node* node, const std::string& full_key, bool (*ok)(double), const std::string& what) const {
