@@ -16,6 +16,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <ctime>
 #include <filesystem>
 #include <map>
 #include <random>
@@ -127,8 +128,9 @@ std::vector<std::string> split_list(const std::string& text) {
   return items;
 }
 
-// Wall time of the scene's test with acoustic emission off and on (same packed specimen); the
-// best of `repeat` runs each, as the machine may be shared.
+// Wall and processor time of the scene's test with acoustic emission off and on (same packed
+// specimen); the best of `repeat` runs each. Processor time (all threads) is the steadier measure
+// on a shared machine.
 int measure_acoustic_emission(const std::string& scene_path, int repeat) {
   const std::string folder = std::filesystem::temp_directory_path().string();
   const std::string specimen = folder + "/fjdem_bench_ae_specimen.h5";
@@ -139,23 +141,25 @@ int measure_acoustic_emission(const std::string& scene_path, int repeat) {
   options.output = specimen;
   fjdem::run_scene(scene, options);
   options.pack_only = false;
-  double seconds[2] = {1e300, 1e300};
+  double seconds[2] = {1e300, 1e300}, cpu[2] = {1e300, 1e300};
   long steps[2] = {0, 0}, events = 0;
   for (int r = 0; r < repeat; ++r)
     for (int ae = 0; ae < 2; ++ae) {
       const fjdem::Scene one = fjdem::load_scene(
           scene_path, {"specimen.load_from=\"" + specimen + "\"", std::string("acoustic_emission.enabled=") + (ae ? "true" : "false")});
       options.output = folder + "/fjdem_bench_ae_" + std::to_string(ae) + ".h5";
+      const std::clock_t start = std::clock();
       const auto summary = fjdem::run_scene(one, options);
+      cpu[ae] = std::min(cpu[ae], static_cast<double>(std::clock() - start) / CLOCKS_PER_SEC);
       seconds[ae] = std::min(seconds[ae], summary.wall_seconds);
       steps[ae] = summary.steps;
       if (ae) events = summary.acoustic_emission.events;
     }
   std::printf("backend %s, %d thread(s); %s, best of %d\n", Kokkos::DefaultExecutionSpace::name(),
               Kokkos::DefaultExecutionSpace().concurrency(), scene_path.c_str(), repeat);
-  std::printf("  without AE: %ld steps, %.3f s\n", steps[0], seconds[0]);
-  std::printf("  with AE:    %ld steps, %.3f s, %ld events\n", steps[1], seconds[1], events);
-  std::printf("  AE cost: %.3f x the run without it\n", seconds[1] / seconds[0]);
+  std::printf("  without AE: %ld steps, wall %.3f s, processor %.3f s\n", steps[0], seconds[0], cpu[0]);
+  std::printf("  with AE:    %ld steps, wall %.3f s, processor %.3f s, %ld events\n", steps[1], seconds[1], cpu[1], events);
+  std::printf("  AE cost: %.3f x (wall), %.3f x (processor) the run without it\n", seconds[1] / seconds[0], cpu[1] / cpu[0]);
   return steps[0] == steps[1] ? 0 : 1;  // AE must not change the run
 }
 

@@ -455,6 +455,8 @@ double worst_error(const CalibrationIteration& it, const std::vector<double>& to
 constexpr double kTrust = 5.0;
 // Steps smaller than this (in ln p) carry more noise than slope: the secant is not updated.
 constexpr double kSmallestUpdateStep = 1e-3;
+// A step whose misfit exceeds the best one's by this factor is a step too far.
+constexpr double kWorse = 1.5;
 
 void keep_trusted(Matrix& J, const Matrix& prior, const std::vector<int>& target_of) {
   for (int j = 0; j < J.cols(); ++j) {
@@ -490,6 +492,7 @@ SecantState solve_secant(const CalibrationModel& model, const std::vector<double
   }
   for (int i = 0; i < m; ++i) weight(i) = 1.0 / options.tolerance[i];
   const double max_step = std::log(options.max_step_factor);
+  double trust = max_step;  // the largest change of any ln p in one step (a trust region)
 
   int evaluations = 0;
   double best = INFINITY;
@@ -529,6 +532,8 @@ SecantState solve_secant(const CalibrationModel& model, const std::vector<double
     state.stop_reason = "the first evaluation failed";
     return state;
   }
+  Vector x_best = x, r_best = r;
+  auto misfit = [&](const Vector& residual) { return (weight.asDiagonal() * residual).norm(); };
   for (;;) {
     if (state.history.back().within_tolerance) {
       state.converged = true;
@@ -558,7 +563,7 @@ SecantState solve_secant(const CalibrationModel& model, const std::vector<double
         if (target_of[j] >= 0) step(j) = -r(target_of[j]) / J(target_of[j], j);
     }
     const double largest = step.cwiseAbs().maxCoeff();
-    if (largest > max_step) step *= max_step / largest;  // keeps the direction
+    if (largest > trust) step *= trust / largest;  // keeps the direction
     Vector x_new = (x + step).cwiseMax(lo).cwiseMin(hi);
     if ((x_new - x).cwiseAbs().maxCoeff() < 1e-9) {
       state.stop_reason = "the targets are out of reach within the bounds (every step would leave them)";
@@ -584,6 +589,22 @@ SecantState solve_secant(const CalibrationModel& model, const std::vector<double
       }
     }
     keep_trusted(J, prior, target_of);
+    // Trust region: a step that made the misfit clearly worse than the best point's sends the
+    // next step from the best point with half the reach (the secant it gave is kept); a better
+    // point widens the reach again.
+    if (misfit(r_new) < misfit(r_best)) {
+      x_best = x_new;
+      r_best = r_new;
+      trust = std::min(max_step, 1.5 * trust);
+    } else if (misfit(r_new) > kWorse * misfit(r_best)) {
+      trust *= 0.5;
+      x_new = x_best;
+      r_new = r_best;
+    }
+    if (trust < kSmallestUpdateStep) {
+      state.stop_reason = "steps shrank below the noise of the measurements";
+      break;
+    }
     x = x_new;
     r = r_new;
   }

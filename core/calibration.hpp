@@ -115,6 +115,9 @@ struct SecantState {
 // at max_step_factor and clipped to the bounds; J starts at the prior (or state.sensitivity when
 // given) and is updated after each step by Broyden's rank-one update (broyden) or, per
 // parameter, by the secant through the last two points along its main target (secant).
+// A trust region guards noisy models: a step whose misfit (|r / tolerance|) exceeds 1.5 x the
+// best point's sends the next step from the best point with half the reach; a better point
+// widens the reach again, up to max_step_factor.
 // `on_iteration` sees each evaluation. `check_budget` returns a reason to stop, or "".
 SecantState solve_secant(const CalibrationModel& model, const std::vector<double>& start,
                          const std::vector<double>& targets, const SecantOptions& options,

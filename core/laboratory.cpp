@@ -330,6 +330,10 @@ class LaboratoryTest {
     w.value("last_fabric_step", last_fabric_step_);
     w.view("x_reference", x_reference_);
     w.records("fabric_trace", fabric_trace_);
+    if (ae_) {
+      auto g = w.group("acoustic_emission");
+      ae_->save_checkpoint(w);
+    }
     {
       auto g = w.group("summary");
       const auto& s = summary_;
@@ -371,6 +375,10 @@ class LaboratoryTest {
     last_fabric_step_ = r.integer("last_fabric_step");
     x_reference_ = r.view<typename Particles<Dim>::Vectors>("x_reference", "x_reference");
     fabric_trace_ = r.records<FabricPoint>("fabric_trace");
+    if (ae_) {
+      auto g = r.group("acoustic_emission");
+      ae_->load_checkpoint(r);
+    }
     {
       auto g = r.group("summary");
       auto& s = summary_;

@@ -187,6 +187,17 @@ KOKKOS_INLINE_FUNCTION void add_source(const AeEventStore<Dim>& ev, const Contac
   record_reference_forces<Dim>(ev, cs, s, n, p);
 }
 
+// How many of particles a and b are not yet sources of event slot s.
+template <int Dim>
+KOKKOS_INLINE_FUNCTION int new_sources(const AeEventStore<Dim>& ev, int s, int a, int b) {
+  bool has_a = false, has_b = false;
+  for (int k = 0; k < ev.source_count(s); ++k) {
+    has_a |= ev.source(s, k) == a;
+    has_b |= ev.source(s, k) == b;
+  }
+  return (has_a ? 0 : 1) + (has_b ? 0 : 1);
+}
+
 // Orders crack slots by (step, first, second, element): insertion sort, few cracks per step.
 template <int Dim>
 KOKKOS_INLINE_FUNCTION bool crack_before(const CrackBuffer<Dim>& cb, int a, int b) {
@@ -254,6 +265,16 @@ void merge_cracks_into_events(const AeEventStore<Dim>& ev, const AeParams& param
           target = s;
           nearest = d2;
         }
+      }
+      // A full event (its source particles would pass kAeMaxSources) closes here; the crack
+      // starts a new event at the same place.
+      if (target >= 0 && ev.source_count(target) + new_sources<Dim>(ev, target, a, b) > kAeMaxSources) {
+        int kept_open = 0;
+        for (int i = 0; i < counter(d::kActive); ++i)
+          if (ev.active_list(i) != target) ev.active_list(kept_open++) = ev.active_list(i);
+        counter(d::kActive) = kept_open;
+        ev.finished_list(counter(d::kFinished)++) = target;
+        target = -1;
       }
       if (target < 0) {
         if (counter(d::kFree) == 0) {
@@ -476,9 +497,8 @@ class AcousticEmission {
                          std::to_string(params_.event_capacity) +
                          " events open or waiting at once; raise it (or sample more often, output.sample_interval)");
     if (bits & detail::kSourcesFull)
-      throw RuntimeError("acoustic emission: an event gathered more than " + std::to_string(kAeMaxSources) +
-                         " source particles (kAeMaxSources); lower acoustic_emission.merge_radius_factor or "
-                         "the duration of the event window");
+      throw RuntimeError("acoustic emission: internal error, an event gathered more than " +
+                         std::to_string(kAeMaxSources) + " source particles (kAeMaxSources)");
     if (bits & detail::kPartnersFull)
       throw RuntimeError("acoustic emission: a source particle has more than " +
                          std::to_string(kAeMaxPartners<Dim>) + " force-carrying contacts (kAeMaxPartners)");

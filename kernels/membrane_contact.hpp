@@ -35,17 +35,20 @@ struct FacetPoint {
   int local;
 };
 
+namespace detail {
+KOKKOS_INLINE_FUNCTION void set_facet_point(FacetPoint<3>& q, double wa, double wb, double wc, int feature, int local) {
+  q.weight[0] = wa;
+  q.weight[1] = wb;
+  q.weight[2] = wc;
+  q.feature = feature;
+  q.local = local;
+}
+}  // namespace detail
+
 // Ericson, Real-Time Collision Detection, 5.1.5: the Voronoi regions of the triangle in turn.
 KOKKOS_INLINE_FUNCTION FacetPoint<3> closest_point_on_triangle(const Vec<3>& p, const Vec<3>& a, const Vec<3>& b,
                                                                const Vec<3>& c) {
   FacetPoint<3> q;
-  auto set = [&q](double wa, double wb, double wc, int feature, int local) {
-    q.weight[0] = wa;
-    q.weight[1] = wb;
-    q.weight[2] = wc;
-    q.feature = feature;
-    q.local = local;
-  };
   const Vec<3> ab = b - a, ac = c - a, ap = p - a;
   const double d1 = dot(ab, ap), d2 = dot(ac, ap);
   const Vec<3> bp = p - b;
@@ -54,24 +57,24 @@ KOKKOS_INLINE_FUNCTION FacetPoint<3> closest_point_on_triangle(const Vec<3>& p, 
   const double d5 = dot(ab, cp), d6 = dot(ac, cp);
   const double vc = d1 * d4 - d3 * d2, vb = d5 * d2 - d1 * d6, va = d3 * d6 - d5 * d4;
   if (d1 <= 0.0 && d2 <= 0.0) {
-    set(1, 0, 0, kFacetVertex, 0);
+    detail::set_facet_point(q, 1, 0, 0, kFacetVertex, 0);
   } else if (d3 >= 0.0 && d4 <= d3) {
-    set(0, 1, 0, kFacetVertex, 1);
+    detail::set_facet_point(q, 0, 1, 0, kFacetVertex, 1);
   } else if (vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0) {
     const double v = d1 / (d1 - d3);
-    set(1 - v, v, 0, kFacetEdge, 0);
+    detail::set_facet_point(q, 1 - v, v, 0, kFacetEdge, 0);
   } else if (d6 >= 0.0 && d5 <= d6) {
-    set(0, 0, 1, kFacetVertex, 2);
+    detail::set_facet_point(q, 0, 0, 1, kFacetVertex, 2);
   } else if (vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0) {
     const double w = d2 / (d2 - d6);
-    set(1 - w, 0, w, kFacetEdge, 2);
+    detail::set_facet_point(q, 1 - w, 0, w, kFacetEdge, 2);
   } else if (va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0) {
     const double w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
-    set(0, 1 - w, w, kFacetEdge, 1);
+    detail::set_facet_point(q, 0, 1 - w, w, kFacetEdge, 1);
   } else {
     const double denominator = 1.0 / (va + vb + vc);
     const double v = vb * denominator, w = vc * denominator;
-    set(1 - v - w, v, w, kFacetFace, 0);
+    detail::set_facet_point(q, 1 - v - w, v, w, kFacetFace, 0);
   }
   q.point = q.weight[0] * a + q.weight[1] * b + q.weight[2] * c;
   return q;

@@ -196,7 +196,7 @@ TEST_CASE("bad targets name the key, the value and what is allowed", "[calibrati
     REQUIRE_FALSE(message.empty());
     for (const auto& part : parts) CHECK(message.find(part) != std::string::npos);
   };
-  check(with("ucs = 8.9e6", "ucs = -8.9e6"), {"targets.toml:6:", "targets.ucs", "-8900000", "> 0"});
+  check(with("ucs = 8.9e6", "ucs = -8.9e6"), {"targets.toml:6:", "targets.ucs", "-8.9e+06", "> 0"});
   check(with("min = 0.2\nmax = 1.0", "min = 0.8\nmax = 0.4"), {"free[1].max", "0.4", "greater than", "0.8"});
   check(with("min = 0.2\nmax = 1.0", "min = 0.2\nmax = 1.5"), {"free[1].max", "1.5", "(0, 1]"});
   check(with("min = 1e6\nmax = 1e8", "min = 0\nmax = 1e8"), {"free[2].min", "logarithms"});
@@ -216,7 +216,7 @@ TEST_CASE("fjdem calibrate with a bad targets file exits 2 with a one-line error
   const auto file = write_file("bad_targets.toml", with("ucs = 8.9e6", "ucs = -8.9e6"));
   const auto r = fjdem::testing::run_command(std::string(FJDEM_BINARY) + " calibrate " + file.string());
   CHECK(r.code == 2);
-  CHECK(r.output.find("targets.ucs = -8900000") != std::string::npos);
+  CHECK(r.output.find("targets.ucs = -8.9e+06") != std::string::npos);
   CHECK(std::count(r.output.begin(), r.output.end(), '\n') == 1);
 }
 

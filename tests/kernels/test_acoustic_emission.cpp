@@ -238,23 +238,29 @@ TEST_CASE("the cracks of one step merge in (first, second, element) order whatev
   }
 }
 
-TEST_CASE("more events than the capacity, or sources than an event holds, stop the run with a clear error", "[ae][merge]") {
-  SECTION("event capacity") {
-    HandBuilt h(row_of(12));
-    AeParams params;
-    params.event_capacity = 2;
-    Runner r(h, params);
-    r.step(1, {crack(0, 1, 0.0), crack(4, 5, 10.0), crack(8, 9, 20.0)});
-    CHECK_THROWS_WITH(r.ae.drain(false), Catch::Contains("acoustic_emission.event_capacity = 2"));
-  }
-  SECTION("source particles") {
-    HandBuilt h(row_of(40));
-    Runner r(h, AeParams{});
-    std::vector<HandBuilt::CrackSpec> many;  // 17 cracks at one point: 34 source particles
-    for (int k = 0; k < 17; ++k) many.push_back(crack(2 * k, 2 * k + 1, 1.0));
-    r.step(1, many);
-    CHECK_THROWS_WITH(r.ae.drain(false), Catch::Contains("more than 32 source particles"));
-  }
+TEST_CASE("more events than the capacity stop the run with a clear error", "[ae][merge]") {
+  HandBuilt h(row_of(12));
+  AeParams params;
+  params.event_capacity = 2;
+  Runner r(h, params);
+  r.step(1, {crack(0, 1, 0.0), crack(4, 5, 10.0), crack(8, 9, 20.0)});
+  CHECK_THROWS_WITH(r.ae.drain(false), Catch::Contains("acoustic_emission.event_capacity = 2"));
+}
+
+TEST_CASE("an event that would pass 32 source particles closes and the crack starts a new event", "[ae][merge]") {
+  HandBuilt h(row_of(40));
+  Runner r(h, AeParams{});
+  std::vector<HandBuilt::CrackSpec> many;  // 17 cracks at one point: 34 source particles
+  for (int k = 0; k < 17; ++k) many.push_back(crack(2 * k, 2 * k + 1, 1.0));
+  r.step(1, many);
+  r.step(2, {crack(34, 35, 1.0)});  // joins the new event, not the closed one
+  const auto events = r.all();
+  REQUIRE(events.size() == 2);
+  CHECK(events[0].sources == kAeMaxSources);
+  CHECK(cracks_of(events[0]) == 16);
+  CHECK(events[1].sources == 4);
+  CHECK(cracks_of(events[1]) == 2);
+  CHECK(events[0].last_crack_step == 1);
 }
 
 TEST_CASE("an opening crack, whose particles push on their neighbours, has a positive trace", "[ae][tensor]") {
