@@ -273,6 +273,11 @@ std::map<std::string, std::vector<double>> read_table(const std::string& path, c
   return columns;
 }
 
+bool has_table(const std::string& path, const std::string& table) {
+  Handle file(open_for_reading(path), H5Fclose);
+  return H5Lexists(file.id, table.c_str(), H5P_DEFAULT) > 0;
+}
+
 std::optional<std::string> read_resolved_parameter(const std::string& path, const std::string& key) {
   Handle file(open_for_reading(path), H5Fclose);
   if (H5Lexists(file.id, "scene", H5P_DEFAULT) <= 0 || H5Lexists(file.id, "scene/resolved", H5P_DEFAULT) <= 0)

@@ -121,6 +121,7 @@ std::vector<AeEvent> ae_events_from_columns(const std::map<std::string, std::vec
 // A table of an output file, column by column (rows a killed run left unwritten are dropped).
 // Throws InputError naming the file when it or the table is missing.
 std::map<std::string, std::vector<double>> read_table(const std::string& path, const std::string& table);
+bool has_table(const std::string& path, const std::string& table);  // is /table in the run file?
 // A resolved scene parameter of an output file (/scene/resolved), as text; empty when absent.
 std::optional<std::string> read_resolved_parameter(const std::string& path, const std::string& key);
 

@@ -9,6 +9,7 @@
 #include <sstream>
 
 #include "errors.hpp"
+#include "fabric.hpp"
 
 namespace fjdem {
 
@@ -177,6 +178,8 @@ AeStatistics analyse_catalogue(const std::vector<AeEvent>& events, double bin, i
   std::vector<const AeEvent*> complete;
   for (const auto& e : events)
     if (above_completeness(e.mw, s.mc, bin)) complete.push_back(&e);
+  // The catalogue is written in batches of closed events: a long event can follow younger ones.
+  std::stable_sort(complete.begin(), complete.end(), [](const AeEvent* a, const AeEvent* b) { return a->id < b->id; });
   const size_t n = static_cast<size_t>(std::max(window, 1));
   const size_t shift = std::max<size_t>(1, n / 10);
   for (size_t from = 0; window > 0 && from + n <= complete.size(); from += shift) {
@@ -352,6 +355,10 @@ std::string ae_report(const std::string& run_file, double bin, int window) {
   const fs::path path(run_file);
   const std::string stem = (path.parent_path() / path.stem()).string();
   std::string report = format_ae_statistics(s);
+  if (has_table(run_file, "fabric")) {
+    const int dimension = static_cast<int>(number("dimension", 2));
+    report += "\n" + format_fabric_series(read_table(run_file, "fabric"), dimension);
+  }
   report += "\nCSV:";
   for (const auto& p : write_ae_csv(s, events, stem)) report += " " + p;
   return report + "\n";

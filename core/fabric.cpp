@@ -3,6 +3,7 @@
 #include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <limits>
 #include <random>
 #include <stdexcept>
@@ -305,6 +306,42 @@ std::vector<std::array<double, 3>> draw_normals_2d(double a, double theta_a, int
     normals.push_back({std::cos(theta), std::sin(theta), 0.0});
   }
   return normals;
+}
+
+std::string format_fabric_series(const std::map<std::string, std::vector<double>>& table, int dimension, int rows) {
+  const auto& strain = table.at("axial_strain");
+  std::vector<size_t> loading;  // samples of the loading stage (axial strain is NaN before it)
+  for (size_t i = 0; i < strain.size(); ++i)
+    if (std::isfinite(strain[i])) loading.push_back(i);
+  if (loading.empty()) return "fabric: no samples in the loading stage\n";
+  std::vector<size_t> shown;
+  const size_t stride = std::max<size_t>(1, loading.size() / static_cast<size_t>(std::max(rows, 1)));
+  for (size_t k = 0; k < loading.size(); k += stride) shown.push_back(loading[k]);
+  if (shown.back() != loading.back()) shown.push_back(loading.back());
+
+  const char* classes[] = {"all", "bonded", "unbonded"};
+  std::string out = dimension == 2 ? "fabric through the loading stage (a: contact normals, a_f: normal force, all contacts):\n"
+                                     "  axial strain   a all  a bonded  a unbonded     a_f\n"
+                                   : "fabric through the loading stage (a, b: contact normals; a_f: normal force, all contacts):\n"
+                                     "  axial strain   a all   b all  a bonded  b bonded  a unbonded  b unbonded     a_f\n";
+  char line[160];
+  for (size_t i : shown) {
+    std::string row;
+    std::snprintf(line, sizeof line, "  %12.5g", strain[i]);
+    row += line;
+    for (const char* c : classes) {
+      const std::string prefix = std::string(c) + "_";
+      std::snprintf(line, sizeof line, " %9.4f", table.at(prefix + "a")[i]);
+      row += line;
+      if (dimension == 3) {
+        std::snprintf(line, sizeof line, " %7.4f", table.at(prefix + "b")[i]);
+        row += line;
+      }
+    }
+    std::snprintf(line, sizeof line, " %8.4f\n", table.at("all_a_force")[i]);
+    out += row + line;
+  }
+  return out;
 }
 
 }  // namespace fjdem

@@ -9,6 +9,7 @@
 #pragma once
 #include <array>
 #include <cstdint>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -97,6 +98,11 @@ struct FabricTrace {
   FabricPoint start, peak, end;
 };
 FabricPoint fabric_point(double axial_strain, const std::array<FabricMeasures, kFabricClasses>& classes);
+
+// The `fabric` table of a run (columns as fabric_columns) as text: a (3D: and b) of every class and
+// the normal-force anisotropy of all contacts, at about `rows` evenly spaced samples of the loading
+// stage and its last sample. Printed by `fjdem ae`.
+std::string format_fabric_series(const std::map<std::string, std::vector<double>>& table, int dimension, int rows = 12);
 
 // Synthetic contact normals for tests, by rejection sampling from uniform directions.
 // 3D: zeta(theta, beta) = (1/4 pi) [1 + (a/4)(3 cos 2 theta + 1) + 3 b sin^2 theta cos 2 beta],

@@ -3,14 +3,17 @@
 // synthetic Gutenberg-Richter catalogues (spec: acoustic-emission.md, What must be tested).
 #include <catch2/catch.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <random>
 #include <vector>
 
 #include "core/acoustic_emission.hpp"
 #include "core/bvalue.hpp"
+#include "core/fabric.hpp"
 #include "core/output.hpp"
 #include "tests/support.hpp"
 
@@ -253,4 +256,24 @@ TEST_CASE("fjdem ae prints the statistics of a run's catalogue and writes them a
   }
   const auto missing = fjdem::testing::run_command(std::string(FJDEM_BINARY) + " ae " + path.string() + ".none");
   CHECK(missing.code == 2);
+}
+
+TEST_CASE("fjdem ae shows the fabric of the loading stage only, and its last sample", "[ae][fabric][cli]") {
+  std::map<std::string, std::vector<double>> table;
+  const double nan = std::nan("");
+  table["axial_strain"] = {nan, nan, 0.0, 0.001, 0.002, 0.003, 0.004};  // two isotropic-stage samples first
+  for (const char* c : {"all", "bonded", "unbonded"}) {
+    table[std::string(c) + "_a"] = {9, 9, 0.01, 0.02, 0.03, 0.04, 0.05};
+    table[std::string(c) + "_b"] = {9, 9, 0.1, 0.2, 0.3, 0.4, 0.5};
+  }
+  table["all_a_force"] = {9, 9, 1, 1, 1, 1, 1};
+  const std::string text2 = format_fabric_series(table, 2, 2);  // every 2nd of 5 samples, then the last
+  INFO(text2);
+  CHECK_THAT(text2, !Catch::Contains("9.0000"));  // no sample from before loading
+  CHECK(std::count(text2.begin(), text2.end(), '\n') == 2 + 3);
+  CHECK_THAT(text2, Catch::Contains("0.0500"));
+  CHECK_THAT(text2, !Catch::Contains("b all"));
+  const std::string text3 = format_fabric_series(table, 3, 2);
+  CHECK_THAT(text3, Catch::Contains("b all"));
+  CHECK_THAT(text3, Catch::Contains("0.5000"));
 }
