@@ -5,6 +5,7 @@
 
 #include <hdf5.h>
 #include <signal.h>
+#include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -173,6 +174,44 @@ TEST_CASE("a run killed with SIGKILL and restarted from its checkpoint gives the
       REQUIRE(r.code == 0);
       require_same_results(reference, out);
     }
+  }
+}
+
+TEST_CASE("with acoustic emission on, a run killed with SIGKILL and restarted gives the uninterrupted run's catalogue "
+          "to the bit, events open at the checkpoint included",
+          "[checkpoint][ae]") {
+  const fs::path specimen = packed_specimen("restart_ae_specimen.h5");
+  // Loaded to 0.8 % axial strain: cracks from about step 3,600 of 7,700 (0.37 %).
+  const std::string args = " --quiet --set specimen.load_from='\"" + specimen.string() +
+                           "\"' --set loading.max_axial_strain=0.008 --set acoustic_emission.enabled=true";
+  const fs::path reference = fjdem::testing::scratch("uninterrupted_ae.h5");
+  REQUIRE(fjdem_run(args + " --output " + reference.string()).code == 0);
+  const auto events = read_column(reference.string(), "/ae_events/id");
+  REQUIRE(events.size() > 5);  // enough events that some are open at a checkpoint
+
+  const fs::path out = fjdem::testing::scratch("killed_ae.h5"), checkpoint = fjdem::testing::scratch("killed_ae.ckpt.h5");
+  Background run(args + " --set checkpoint.interval_steps=400 --output " + out.string());
+  REQUIRE(wait_for(checkpoint, 120));
+  // Each checkpoint replaces the last by a rename (a new inode): the 13th is that of step 4,800,
+  // when cracks have begun and events are open.
+  std::vector<ino_t> seen;
+  for (int k = 0; k < 200000 && seen.size() < 13; ++k) {
+    struct stat info;
+    if (stat(checkpoint.c_str(), &info) == 0 && (seen.empty() || seen.back() != info.st_ino)) seen.push_back(info.st_ino);
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  }
+  kill(run.pid, SIGKILL);
+  const int status = run.wait_status();
+  if (!(WIFSIGNALED(status) && WTERMSIG(status) == SIGKILL)) WARN("the run ended before the kill: " << run.output());
+  const auto r = fjdem_run(args + " --set checkpoint.interval_steps=400 --restart " + checkpoint.string());
+  INFO(r.output);
+  REQUIRE(r.code == 0);
+  CHECK_THAT(r.output, Catch::Contains("restarted from step"));
+  require_same_results(reference, out);
+  for (const std::string& column : {"id", "first_step", "peak_step", "last_crack_step", "m0", "m_xx", "m_xy", "m_yy",
+                                    "r_value", "source_particles", "tension_cracks", "shear_cracks", "damage_stage"}) {
+    INFO("ae_events/" << column);
+    CHECK(read_column(reference.string(), "/ae_events/" + column) == read_column(out.string(), "/ae_events/" + column));
   }
 }
 
