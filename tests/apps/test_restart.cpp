@@ -9,6 +9,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <filesystem>
 #include <fstream>
@@ -183,7 +184,8 @@ TEST_CASE("with acoustic emission on, a run killed with SIGKILL and restarted gi
   const fs::path specimen = packed_specimen("restart_ae_specimen.h5");
   // Loaded to 0.8 % axial strain: cracks from about step 3,600 of 7,700 (0.37 %).
   const std::string args = " --quiet --set specimen.load_from='\"" + specimen.string() +
-                           "\"' --set loading.max_axial_strain=0.008 --set acoustic_emission.enabled=true";
+                           "\"' --set loading.max_axial_strain=0.008 --set acoustic_emission.enabled=true" +
+                           " --set output.frame_interval=1000";
   const fs::path reference = fjdem::testing::scratch("uninterrupted_ae.h5");
   REQUIRE(fjdem_run(args + " --output " + reference.string()).code == 0);
   const auto events = read_column(reference.string(), "/ae_events/id");
@@ -213,6 +215,19 @@ TEST_CASE("with acoustic emission on, a run killed with SIGKILL and restarted gi
     INFO("ae_events/" << column);
     CHECK(read_column(reference.string(), "/ae_events/" + column) == read_column(out.string(), "/ae_events/" + column));
   }
+  // The XDMF file of the restarted run lists the frames from before the checkpoint too.
+  auto text_of = [](const fs::path& path) {
+    std::ifstream in(path);
+    std::stringstream text;
+    text << in.rdbuf();
+    std::string s = text.str();
+    const std::string name = path.stem().string() + ".h5";
+    for (auto at = s.find(name); at != std::string::npos; at = s.find(name)) s.replace(at, name.size(), "RUN.h5");
+    return s;
+  };
+  const std::string xdmf = text_of(fs::path(reference).replace_extension(".xmf"));
+  CHECK(std::count(xdmf.begin(), xdmf.end(), '\n') > 100);
+  CHECK(xdmf == text_of(fs::path(out).replace_extension(".xmf")));
 }
 
 TEST_CASE("damaged checkpoints are refused with exit 2; a NaN planted in one is reported with particle and step",
