@@ -83,6 +83,27 @@ bool wait_for(const fs::path& path, double seconds) {
   return true;
 }
 
+// Runs fjdem with checkpoints every 400 steps in the background, kills it with SIGKILL once it
+// has written `checkpoints` of them and `after_ms` more have passed, and restarts it from the
+// last one. Each checkpoint replaces the last by a rename, so a new inode is a new checkpoint.
+fjdem::testing::CommandResult kill_and_restart(const std::string& args, const fs::path& out, const fs::path& checkpoint,
+                                               size_t checkpoints, int after_ms) {
+  const std::string with_checkpoints = args + " --set checkpoint.interval_steps=400";
+  Background run(with_checkpoints + " --output " + out.string());
+  REQUIRE(wait_for(checkpoint, 120));
+  std::vector<ino_t> seen;
+  for (int k = 0; k < 200000 && seen.size() < checkpoints; ++k) {
+    struct stat info;
+    if (stat(checkpoint.c_str(), &info) == 0 && (seen.empty() || seen.back() != info.st_ino)) seen.push_back(info.st_ino);
+    if (seen.size() < checkpoints) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  }
+  std::this_thread::sleep_for(std::chrono::milliseconds(after_ms));
+  kill(run.pid, SIGKILL);
+  const int status = run.wait_status();
+  if (!(WIFSIGNALED(status) && WTERMSIG(status) == SIGKILL)) WARN("the run ended before the kill: " << run.output());
+  return fjdem_run(with_checkpoints + " --restart " + checkpoint.string());
+}
+
 // Every column of the tables that carry results, and the particle frames, equal to the bit.
 void require_same_results(const fs::path& a, const fs::path& b) {
   for (const std::string& column : {"step", "time", "axial_strain", "lateral_strain", "axial_stress",
@@ -137,14 +158,8 @@ TEST_CASE("a run killed with SIGKILL and restarted from its checkpoint gives the
 
   {  // kill -9 mid-way
     const fs::path out = fjdem::testing::scratch("killed.h5"), checkpoint = fjdem::testing::scratch("killed.ckpt.h5");
-    Background run(args + " --set checkpoint.interval_steps=400 --output " + out.string());
-    REQUIRE(wait_for(checkpoint, 120));
-    // Let it run on past the checkpoint: rows and frames written after it must be dropped.
-    std::this_thread::sleep_for(std::chrono::milliseconds(300));
-    kill(run.pid, SIGKILL);
-    const int status = run.wait_status();
-    if (!(WIFSIGNALED(status) && WTERMSIG(status) == SIGKILL)) WARN("the run ended before the kill: " << run.output());
-    const auto r = fjdem_run(args + " --set checkpoint.interval_steps=400 --restart " + checkpoint.string());
+    // Killed 300 ms after its first checkpoint: rows and frames written after it must be dropped.
+    const auto r = kill_and_restart(args, out, checkpoint, 1, 300);
     INFO(r.output);
     REQUIRE(r.code == 0);
     CHECK_THAT(r.output, Catch::Contains("restarted from step"));
@@ -192,20 +207,8 @@ TEST_CASE("with acoustic emission on, a run killed with SIGKILL and restarted gi
   REQUIRE(events.size() > 5);  // enough events that some are open at a checkpoint
 
   const fs::path out = fjdem::testing::scratch("killed_ae.h5"), checkpoint = fjdem::testing::scratch("killed_ae.ckpt.h5");
-  Background run(args + " --set checkpoint.interval_steps=400 --output " + out.string());
-  REQUIRE(wait_for(checkpoint, 120));
-  // Each checkpoint replaces the last by a rename (a new inode): the 13th is that of step 4,800,
-  // when cracks have begun and events are open.
-  std::vector<ino_t> seen;
-  for (int k = 0; k < 200000 && seen.size() < 13; ++k) {
-    struct stat info;
-    if (stat(checkpoint.c_str(), &info) == 0 && (seen.empty() || seen.back() != info.st_ino)) seen.push_back(info.st_ino);
-    std::this_thread::sleep_for(std::chrono::milliseconds(1));
-  }
-  kill(run.pid, SIGKILL);
-  const int status = run.wait_status();
-  if (!(WIFSIGNALED(status) && WTERMSIG(status) == SIGKILL)) WARN("the run ended before the kill: " << run.output());
-  const auto r = fjdem_run(args + " --set checkpoint.interval_steps=400 --restart " + checkpoint.string());
+  // Killed at its 13th checkpoint, that of step 4,800: cracks have begun and events are open.
+  const auto r = kill_and_restart(args, out, checkpoint, 13, 0);
   INFO(r.output);
   REQUIRE(r.code == 0);
   CHECK_THAT(r.output, Catch::Contains("restarted from step"));
