@@ -166,9 +166,44 @@ std::string collection(const XdmfLayout& layout, const std::string& name, Grid g
   return o.str();
 }
 
-// Hook for the membrane (coupling/, a later issue): a temporal collection of Triangle grids with
-// displacement and strain attributes, from the membrane's frames, once the output has them.
-std::string membrane_grids(const XdmfLayout&) { return ""; }
+// The DIC surface of field frame k: triangles over that frame's points, which carry the
+// displacement since the start of loading and the surface strain (docs/output.md, /dic_frames).
+std::string surface_grid(const XdmfLayout& layout, std::size_t k, const std::string& indent) {
+  const XdmfSurfaceFrame& f = layout.surface_frames[k];
+  const std::uint64_t rows = layout.surface_rows, cells = layout.surface_cells, dim = layout.dimension;
+  std::ostringstream o;
+  o << indent << "<Grid Name=\"surface\" GridType=\"Uniform\">\n";
+  const std::string in = indent + "  ";
+  o << in << "<Time Value=\"" << number(f.time) << "\"/>\n";
+  o << in << "<Topology TopologyType=\"Triangle\" NumberOfElements=\"" << cells << "\">\n";
+  o << slab(layout, "/dic_cells/corners", {cells, 3}, true, {0, 0}, {cells, 3}, in + "  ");
+  o << in << "</Topology>\n";
+  o << in << "<Geometry GeometryType=\"" << (dim == 2 ? "XY" : "XYZ") << "\">\n";
+  o << slab(layout, "/dic_frames/x", {rows, dim}, false, {f.offset, 0}, {f.count, dim}, in + "  ");
+  o << in << "</Geometry>\n";
+  const std::pair<const char*, std::uint64_t> fields[] = {{"u", dim}, {"u_horizontal", 1}, {"strain", 3}, {"scalar", 1}};
+  for (const auto& [name, c] : fields) {
+    const Dims dims = c == 1 ? Dims{rows} : Dims{rows, c};
+    const Dims start = c == 1 ? Dims{f.offset} : Dims{f.offset, 0};
+    const Dims count = c == 1 ? Dims{f.count} : Dims{f.count, c};
+    // strain holds E11, E22, E12 of the surface frame: three components, not a vector of space.
+    o << in << "<Attribute Name=\"" << name << "\" AttributeType=\""
+      << (c == 1 ? "Scalar" : std::string(name) == "u" ? "Vector" : "Matrix") << "\" Center=\"Node\">\n";
+    o << slab(layout, std::string("/dic_frames/") + name, dims, false, start, count, in + "  ");
+    o << in << "</Attribute>\n";
+  }
+  o << indent << "</Grid>\n";
+  return o.str();
+}
+
+std::string surface_collection(const XdmfLayout& layout) {
+  if (layout.surface_cells == 0 || layout.surface_frames.empty()) return "";
+  std::ostringstream o;
+  o << "    <Grid Name=\"surface\" GridType=\"Collection\" CollectionType=\"Temporal\">\n";
+  for (std::size_t k = 0; k < layout.surface_frames.size(); ++k) o << surface_grid(layout, k, "      ");
+  o << "    </Grid>\n";
+  return o.str();
+}
 
 }  // namespace
 
@@ -195,7 +230,7 @@ std::string xdmf_text(const XdmfLayout& layout) {
         return table_points(layout, "ae_events", layout.ae_columns, layout.ae_rows, f, f.ae_events, in);
       });
     }
-    o << membrane_grids(layout);
+    o << surface_collection(layout);
   }
   o << "  </Domain>\n</Xdmf>\n";
   return o.str();
@@ -234,6 +269,28 @@ void XdmfRecorder::update(const OutputFile& out) {
   layout_.crack_rows = out.rows("cracks");
   layout_.ae_columns = out.columns("ae_events");
   layout_.ae_rows = out.rows("ae_events");
+  update_surface(out);
+}
+
+void XdmfRecorder::update_surface(const OutputFile& out) {
+  if (out.columns("dic").empty()) return;  // no virtual DIC in this run
+  const auto cells = out.written("/dic_cells/count");
+  const auto offsets = out.written("/dic_frames/offset"), counts = out.written("/dic_frames/count");
+  const auto times = out.written("/dic/time"), frames = out.written("/dic/frame");
+  layout_.surface_cells = cells.empty() ? 0 : static_cast<std::uint64_t>(cells.front());
+  layout_.surface_frames.clear();
+  layout_.surface_rows = 0;
+  // Frame k of /dic_frames belongs to the /dic row whose `frame` is k.
+  for (std::size_t r = 0; r < std::min(times.size(), frames.size()); ++r) {
+    const std::size_t k = static_cast<std::size_t>(frames[r]);
+    if (frames[r] < 0 || k >= offsets.size() || k >= counts.size()) continue;
+    XdmfSurfaceFrame f;
+    f.time = times[r];
+    f.offset = static_cast<std::uint64_t>(offsets[k]);
+    f.count = static_cast<std::uint64_t>(counts[k]);
+    layout_.surface_rows = std::max(layout_.surface_rows, f.offset + f.count);
+    layout_.surface_frames.push_back(f);
+  }
 }
 
 void XdmfRecorder::add_frame(const OutputFile& out, std::int64_t step, double time, std::uint64_t joint_rows) {

@@ -5,6 +5,8 @@
 //   joints      2-node Polylines between the particles of /joint_frames/pairs, coloured by state
 //   cracks      points of /cracks formed up to the frame (type, step, ...)
 //   ae_events   points of /ae_events finished up to the frame (magnitude, R-value, ...)
+//   surface     Triangles of the virtual-DIC points (the membrane in 3D), one grid per DIC field
+//               frame, with displacement and strain
 // The file is rewritten after every frame, to a temporary file renamed over the old one, so a
 // reader never sees it half-written.
 #pragma once
@@ -25,6 +27,12 @@ struct XdmfFrame {
   std::uint64_t ae_events = 0;                      // rows of /ae_events written by this frame
 };
 
+// One field frame of the DIC surface: its time and its rows of /dic_frames.
+struct XdmfSurfaceFrame {
+  double time = 0;  // s
+  std::uint64_t offset = 0, count = 0;
+};
+
 // What the HDF5 file holds, as far as the XDMF file needs it.
 struct XdmfLayout {
   std::string h5_name;  // the HDF5 file, relative to the folder of the .xmf
@@ -37,9 +45,12 @@ struct XdmfLayout {
   std::uint64_t crack_rows = 0;
   std::vector<std::string> ae_columns;      // of /ae_events; empty: no such table
   std::uint64_t ae_rows = 0;
-  // Membrane (coupling/, not built yet): a Triangle grid per frame from /membrane_frames goes
-  // here, beside the others (see membrane_grids in xdmf.cpp).
   std::vector<XdmfFrame> frames;
+  // The virtual-DIC surface (coupling/, dic.enabled): the membrane's nodes in 3D with a
+  // membrane, else the DIC grid, as triangles; a field frame of /dic_frames per entry.
+  std::uint64_t surface_cells = 0;              // rows of /dic_cells/corners; 0: no surface
+  std::uint64_t surface_rows = 0;               // rows of /dic_frames in all frames
+  std::vector<XdmfSurfaceFrame> surface_frames;
 };
 
 // The XDMF document (XDMF 2: ParaView's "XDMF Reader", docs/output.md).
@@ -66,6 +77,7 @@ class XdmfRecorder {
   const std::string& path() const { return path_; }
 
  private:
+  void update_surface(const OutputFile& out);  // the DIC field frames written so far
   XdmfLayout layout_;
   std::string path_;
 };

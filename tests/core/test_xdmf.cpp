@@ -265,10 +265,10 @@ const std::filesystem::path& small_run() {
   static const std::filesystem::path h5 = [] {
     const auto path = scratch("xdmf_run.h5");
     const std::string scene = std::string(FJDEM_SOURCE_DIR) + "/scenes/tests/small_bonded_2d.toml";
-    // About 4000 steps with 10 frames, enough for tension cracks to start.
+    // About 4000 steps with 10 frames, enough for tension cracks to start; the virtual DIC on.
     const auto result = run_command(std::string(FJDEM_BINARY) + " run " + scene +
-                                    " --quiet --set output.frame_interval=400 --set loading.max_axial_strain=0.004 -o " +
-                                    path.string());
+                                    " --quiet --set output.frame_interval=400 --set loading.max_axial_strain=0.004" +
+                                    " --set dic.enabled=true -o " + path.string());
     INFO(result.output);
     REQUIRE(result.code == 0);
     return path;
@@ -329,6 +329,23 @@ TEST_CASE("the XDMF file of a run is well-formed and every dataset it names has 
   const auto crack_steps = read_all<double>(file, "/cracks/step", H5T_NATIVE_DOUBLE);
   REQUIRE(!crack_steps.empty());
   CHECK(std::stoul(child(*cracks->children.back(), "Topology")->attribute("NumberOfElements")) == crack_steps.size());
+  // The DIC surface: one triangle grid per field frame, at the time of its /dic row.
+  const Element* surface = grid(*domain, "surface");
+  REQUIRE(surface != nullptr);
+  const auto dic_frame = read_all<double>(file, "/dic/frame", H5T_NATIVE_DOUBLE);
+  const auto dic_time = read_all<double>(file, "/dic/time", H5T_NATIVE_DOUBLE);
+  const auto cells = read_all<std::int64_t>(file, "/dic_cells/count", H5T_NATIVE_INT64);
+  std::vector<double> field_times;
+  for (std::size_t r = 0; r < dic_frame.size(); ++r)
+    if (dic_frame[r] >= 0) field_times.push_back(dic_time[r]);
+  REQUIRE(field_times.size() >= 3);
+  REQUIRE(surface->children.size() == field_times.size());
+  for (std::size_t k = 0; k < field_times.size(); ++k) {
+    CHECK(std::stod(child(*surface->children[k], "Time")->attribute("Value")) == Approx(field_times[k]).epsilon(1e-15));
+    const Element* topology = child(*surface->children[k], "Topology");
+    CHECK(topology->attribute("TopologyType") == "Triangle");
+    CHECK(std::stoll(topology->attribute("NumberOfElements")) == cells.at(0));
+  }
   H5Fclose(file);
 }
 
