@@ -149,11 +149,16 @@ double free_particle_bound(const Particles<2>& p, const ContactLaw& law, double 
   return safety * smallest;
 }
 
-constexpr long kSteps = 100000;
+// Steps of the long runs. Serial and OpenMP give the same trajectories bit for bit (docs/model.md),
+// so the full 1e5 steps run on Serial and a fifth of them elsewhere, where on 77 disks the
+// kernel-launch and barrier cost of threads makes each step several times dearer (OpenMP, 2
+// threads on a shared 2-core machine: 6 to 14 x Serial, docs/stability.md).
+const long kSteps =
+    std::string(Kokkos::DefaultExecutionSpace::name()) == "Serial" ? 100000 : 20000;
 
 }  // namespace
 
-TEST_CASE("E* = 100 GPa with 0.1 mm disks: the automatic time step keeps the energy bounded over 1e5 steps",
+TEST_CASE("E* = 100 GPa with 0.1 mm disks: the automatic time step keeps the energy bounded over 1e5 steps (Serial)",
           "[stability]") {
   Scene scene = small_scene(1e-4);
   scene.material.effective_modulus = 100e9;
@@ -300,7 +305,7 @@ TEST_CASE("a forced time step of 2x the critical one is stopped by the run's fau
     REQUIRE(sim.dt() == 2.0 * critical);
     std::string message;
     try {
-      sim.run(kSteps);
+      sim.run(100000);
     } catch (const RuntimeError& e) {
       message = e.what();
     }
@@ -308,7 +313,7 @@ TEST_CASE("a forced time step of 2x the critical one is stopped by the run's fau
     if (std::getenv("FJDEM_STABILITY_REPORT"))
       std::printf("stability: 2x critical: stopped at step %ld: %s\n", sim.step_count(), message.c_str());
     REQUIRE_FALSE(message.empty());  // it did not run 1e5 steps silently
-    CHECK(sim.step_count() < kSteps);
+    CHECK(sim.step_count() < 100000);
     CHECK(message.find("unstable") != std::string::npos);
     // The energy check fires first: the kinetic energy passes 10x the energy put in while every
     // value is still finite (measured: at step 16610; an exponential growth needs hundreds of
