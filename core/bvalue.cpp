@@ -147,6 +147,19 @@ AeStatistics analyse_catalogue(const std::vector<AeEvent>& events, double bin, i
   s.max_likelihood = b_value_max_likelihood(magnitudes, s.mc, bin);
   s.least_squares = b_value_least_squares(s.magnitudes, s.mc);
 
+  std::vector<double> before_peak;
+  long cracks = 0, capped_cracks = 0;
+  for (const auto& e : events) {
+    if (e.damage_stage >= 1 && e.damage_stage <= 5 && e.m0 > 0) before_peak.push_back(e.mw);
+    cracks += e.tension_cracks + e.shear_cracks;
+    if (e.sources >= kAeMaxSources - 1) {  // a crack with two new sources closes an event at 31
+      ++s.capped;
+      capped_cracks += e.tension_cracks + e.shear_cracks;
+    }
+  }
+  s.capped_crack_share = cracks > 0 ? static_cast<double>(capped_cracks) / cracks : 0.0;
+  s.pre_peak = b_value_max_likelihood(before_peak, completeness_magnitude(magnitude_histogram(before_peak, bin)), bin);
+
   std::vector<double> r;
   for (const auto& e : events) {
     r.push_back(e.r_value);
@@ -223,8 +236,15 @@ std::string format_ae_summary(const AeStatistics& s) {
   std::snprintf(line, sizeof line, "  %-32s %s (Mc %.2f, %ld events; least squares %s)\n", "AE b-value (max. likelihood)",
                 b_text(s.max_likelihood).c_str(), s.mc, s.max_likelihood.events, b_text(s.least_squares, false).c_str());
   o << line;
+  std::snprintf(line, sizeof line, "  %-32s %s (Mc %.2f, %ld events)\n", "AE b-value before the peak",
+                b_text(s.pre_peak).c_str(), s.pre_peak.mc, s.pre_peak.events);
+  o << line;
   std::snprintf(line, sizeof line, "  %-32s %.1f / %.1f / %.1f %%\n", "AE tensile / shear / compressive", share(s.tensile, s.events),
                 share(s.shear, s.events), share(s.compressive, s.events));
+  o << line;
+  const std::string capped_label = "AE events at " + std::to_string(kAeMaxSources) + " sources";
+  std::snprintf(line, sizeof line, "  %-32s %ld (%.1f %% of the cracks)\n", capped_label.c_str(), s.capped,
+                100.0 * s.capped_crack_share);
   o << line;
   return o.str();
 }
@@ -240,6 +260,12 @@ std::string format_ae_statistics(const AeStatistics& s) {
   }
   std::snprintf(line, sizeof line, "  b (Aki-Utsu, Shi-Bolt error): %s over %ld events >= Mc; least squares: %s\n",
                 b_text(s.max_likelihood).c_str(), s.max_likelihood.events, b_text(s.least_squares, false).c_str());
+  o << line;
+  std::snprintf(line, sizeof line, "  b before the peak (stages 1-5, their own Mc %.2f): %s over %ld events\n", s.pre_peak.mc,
+                b_text(s.pre_peak).c_str(), s.pre_peak.events);
+  o << line;
+  std::snprintf(line, sizeof line, "  events at the limit of %d source particles (kAeMaxSources): %ld, holding %.1f %% of the cracks\n",
+                kAeMaxSources, s.capped, 100.0 * s.capped_crack_share);
   o << line;
   std::snprintf(line, sizeof line, "  sources: tensile %ld (%.1f %%), shear %ld (%.1f %%), compressive %ld (%.1f %%)\n",
                 s.tensile, share(s.tensile, s.events), s.shear, share(s.shear, s.events), s.compressive,

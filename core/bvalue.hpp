@@ -68,6 +68,14 @@ struct AeStatistics {
   double mw_min = 0, mw_max = 0;
   double mc = 0;
   BValueFit max_likelihood, least_squares;
+  // Before the peak (stages 1-5), with its own Mc: the precursor catalogue, free of the
+  // post-peak cascade whose events run into the source-particle limit.
+  BValueFit pre_peak;
+  // Events at the source-particle limit (kAeMaxSources, or one less: a crack that brings two new
+  // sources closes an event of 31), and their share of the cracks:
+  // where they are many, events are cut at that size and the large magnitudes pile up.
+  long capped = 0;
+  double capped_crack_share = 0;
   long tensile = 0, shear = 0, compressive = 0;
   std::vector<MagnitudeBin> magnitudes;
   std::vector<WindowBValue> windows;  // windows of `window` events with M >= Mc, shifted by window / 10
