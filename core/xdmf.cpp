@@ -205,14 +205,33 @@ std::string surface_collection(const XdmfLayout& layout) {
   return o.str();
 }
 
-}  // namespace
-
-std::string xdmf_text(const XdmfLayout& layout) {
+std::string document_start(const XdmfLayout& layout) {
   std::ostringstream o;
   o << "<?xml version=\"1.0\" ?>\n";
   o << "<!DOCTYPE Xdmf SYSTEM \"Xdmf.dtd\" []>\n";
   o << "<!-- fjdem run " << escaped(layout.h5_name) << ": open this file in ParaView (docs/output.md) -->\n";
   o << "<Xdmf Version=\"2.0\">\n  <Domain>\n";
+  return o.str();
+}
+
+void write_atomically(const std::string& path, const std::string& text) {
+  const std::string temporary = path + ".tmp";
+  {
+    std::ofstream file(temporary, std::ios::trunc);
+    file << text;
+    file.close();
+    if (!file) throw RuntimeError("cannot write the XDMF file \"" + temporary + "\"");
+  }
+  std::error_code error;
+  std::filesystem::rename(temporary, path, error);
+  if (error) throw RuntimeError("cannot rename \"" + temporary + "\" to \"" + path + "\": " + error.message());
+}
+
+}  // namespace
+
+std::string xdmf_text(const XdmfLayout& layout) {
+  std::ostringstream o;
+  o << document_start(layout);
   if (!layout.frames.empty()) {
     o << collection(layout, "particles", [&](std::size_t k, const std::string& in) { return particle_grid(layout, k, in); });
     if (layout.joints) {
@@ -230,27 +249,28 @@ std::string xdmf_text(const XdmfLayout& layout) {
         return table_points(layout, "ae_events", layout.ae_columns, layout.ae_rows, f, f.ae_events, in);
       });
     }
-    o << surface_collection(layout);
   }
   o << "  </Domain>\n</Xdmf>\n";
   return o.str();
 }
 
+std::string surface_xdmf_text(const XdmfLayout& layout) {
+  return document_start(layout) + surface_collection(layout) + "  </Domain>\n</Xdmf>\n";
+}
+
 void write_xdmf(const std::string& path, const XdmfLayout& layout) {
-  const std::string temporary = path + ".tmp";
-  {
-    std::ofstream file(temporary, std::ios::trunc);
-    file << xdmf_text(layout);
-    file.close();
-    if (!file) throw RuntimeError("cannot write the XDMF file \"" + temporary + "\"");
-  }
-  std::error_code error;
-  std::filesystem::rename(temporary, path, error);
-  if (error) throw RuntimeError("cannot rename \"" + temporary + "\" to \"" + path + "\": " + error.message());
+  write_atomically(path, xdmf_text(layout));
+  if (layout.surface_cells > 0 && !layout.surface_frames.empty())
+    write_atomically(surface_xdmf_path(path), surface_xdmf_text(layout));
 }
 
 std::string xdmf_path(const std::string& h5_path) {
   return std::filesystem::path(h5_path).replace_extension(".xmf").string();
+}
+
+std::string surface_xdmf_path(const std::string& xmf_path) {
+  std::filesystem::path path(xmf_path);
+  return (path.parent_path() / (path.stem().string() + "_surface.xmf")).string();
 }
 
 XdmfRecorder::XdmfRecorder(const OutputFile& out, int dimension, std::uint64_t particles,

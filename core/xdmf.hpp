@@ -5,8 +5,8 @@
 //   joints      2-node Polylines between the particles of /joint_frames/pairs, coloured by state
 //   cracks      points of /cracks formed up to the frame (type, step, ...)
 //   ae_events   points of /ae_events finished up to the frame (magnitude, R-value, ...)
-//   surface     Triangles of the virtual-DIC points (the membrane in 3D), one grid per DIC field
-//               frame, with displacement and strain
+// and, in RUN_surface.xmf, the surface: triangles of the virtual-DIC points (the membrane in 3D),
+// one grid per DIC field frame, with displacement and strain.
 // The file is rewritten after every frame, to a temporary file renamed over the old one, so a
 // reader never sees it half-written.
 #pragma once
@@ -53,12 +53,17 @@ struct XdmfLayout {
   std::vector<XdmfSurfaceFrame> surface_frames;
 };
 
-// The XDMF document (XDMF 2: ParaView's "XDMF Reader", docs/output.md).
+// The XDMF document (XDMF 2: ParaView's "XDMF Reader", docs/output.md), and that of the DIC
+// surface: a file of its own, RUN_surface.xmf, because the reader shows a collection only at its
+// own time values, and the DIC's times are not the particle frames' times.
 std::string xdmf_text(const XdmfLayout& layout);
-// Writes it to `path` through a temporary file and a rename.
+std::string surface_xdmf_text(const XdmfLayout& layout);
+// Writes them to `path` (and the surface's beside it, when there is one) through a temporary file
+// and a rename.
 void write_xdmf(const std::string& path, const XdmfLayout& layout);
-// RUN.h5 -> RUN.xmf (the extension replaced; appended when there is none).
+// RUN.h5 -> RUN.xmf (the extension replaced; appended when there is none); RUN.xmf -> RUN_surface.xmf.
 std::string xdmf_path(const std::string& h5_path);
+std::string surface_xdmf_path(const std::string& xmf_path);
 
 // Keeps the layout of a run being written and rewrites the XDMF file after each frame.
 class XdmfRecorder {

@@ -57,7 +57,7 @@ def main(xmf, png, width=700, height=900):
 
     damaged = Threshold(Input=joints, Scalars=["CELLS", "state"], LowerThreshold=2, UpperThreshold=3)
     lines = Show(damaged, view)
-    ColorBy(lines, None)
+    lines.ColorArrayName = ["POINTS", ""]  # solid colour (ColorBy(rep, None) fails on an uncoloured representation)
     lines.AmbientColor = lines.DiffuseColor = [0.85, 0.1, 0.1]
     lines.LineWidth = 1.5
     if flat:

@@ -14,6 +14,7 @@
 #include <sstream>
 
 #include "../support.hpp"
+#include "core/xdmf.hpp"
 
 namespace {
 
@@ -329,8 +330,18 @@ TEST_CASE("the XDMF file of a run is well-formed and every dataset it names has 
   const auto crack_steps = read_all<double>(file, "/cracks/step", H5T_NATIVE_DOUBLE);
   REQUIRE(!crack_steps.empty());
   CHECK(std::stoul(child(*cracks->children.back(), "Topology")->attribute("NumberOfElements")) == crack_steps.size());
-  // The DIC surface: one triangle grid per field frame, at the time of its /dic row.
-  const Element* surface = grid(*domain, "surface");
+  // The DIC surface, in a file of its own (the reader shows a collection only at its own times):
+  // one triangle grid per field frame, at the time of its /dic row.
+  CHECK(grid(*domain, "surface") == nullptr);
+  std::ifstream surface_in(fjdem::surface_xdmf_path(xmf.string()));
+  REQUIRE(surface_in.good());
+  std::stringstream surface_text;
+  surface_text << surface_in.rdbuf();
+  const auto surface_root = XmlReader(surface_text.str()).document();
+  Checker surface_checker{file, h5.filename().string()};
+  surface_checker.walk(*surface_root);
+  CHECK(surface_checker.slabs == surface_checker.hdf_items);
+  const Element* surface = grid(*child(*surface_root, "Domain"), "surface");
   REQUIRE(surface != nullptr);
   const auto dic_frame = read_all<double>(file, "/dic/frame", H5T_NATIVE_DOUBLE);
   const auto dic_time = read_all<double>(file, "/dic/time", H5T_NATIVE_DOUBLE);
