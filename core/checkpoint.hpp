@@ -1,11 +1,11 @@
 // Checkpoints: the whole state of a run in one HDF5 file (docs/checkpoint.md), so that
 // `fjdem run SCENE --restart FILE` goes on as if the run had never stopped (bit for bit on one
 // backend). Each part of a run saves its own group through CheckpointWriter and reads it back
-// through CheckpointReader; an optional part (acoustic emission, fabric, membrane) joins by
-// offering
+// through CheckpointReader; an optional part (acoustic emission, membrane, DIC) offers
 //     void save_checkpoint(CheckpointWriter&) const;
 //     void load_checkpoint(CheckpointReader&);
-// and Simulation / LaboratoryTest call them inside a group of the part's name.
+// and Simulation / LaboratoryTest call them inside a group of the part's name when the scene
+// has it.
 //
 // Safety: a checkpoint is written to FILE.tmp in the same folder, sealed with a checksum of
 // every byte (in the HDF5 user block at the start of the file), flushed to disk with fsync and
@@ -139,6 +139,11 @@ class CheckpointWriter {
   void vector(const std::string& name, const std::vector<T>& values) {
     array(name, detail::element_of<T>(), std::vector<std::uint64_t>{values.size()}, values.data());
   }
+  // n contiguous values (an Eigen matrix's data()), as a flat dataset.
+  template <class T>
+  void values(const std::string& name, const T* data, std::size_t n) {
+    array(name, detail::element_of<T>(), std::vector<std::uint64_t>{n}, data);
+  }
   // Plain structs (no pointers), stored as bytes with their size: for state that only this
   // build reads back (a checkpoint is not an archive format).
   template <class T>
@@ -229,6 +234,12 @@ class CheckpointReader {
     array(name, detail::element_of<T>(), values.data());
     return values;
   }
+  // Fills n contiguous values (an Eigen matrix of the saved size); the dataset must hold n.
+  template <class T>
+  void values_into(const std::string& name, T* data, std::size_t n) const {
+    require_shape(name, {n});
+    array(name, detail::element_of<T>(), data);
+  }
   template <class T>
   std::vector<T> records(const std::string& name) const {
     static_assert(std::is_trivially_copyable_v<T>, "records are plain structs");
@@ -254,15 +265,6 @@ class CheckpointReader {
   struct Impl;
   std::unique_ptr<Impl> impl_;
 };
-
-// Does an optional part offer save_checkpoint / load_checkpoint (see the top of this file)?
-template <class Part, class = void>
-struct SavesCheckpoint : std::false_type {};
-template <class Part>
-struct SavesCheckpoint<Part, std::void_t<decltype(std::declval<const Part&>().save_checkpoint(
-                                             std::declval<CheckpointWriter&>())),
-                                         decltype(std::declval<Part&>().load_checkpoint(
-                                             std::declval<CheckpointReader&>()))>> : std::true_type {};
 
 // Seals a checkpoint file in place (size and checksum of its bytes, written into its user
 // block). The writer does this itself; tests use it to build a deliberately faulty checkpoint.

@@ -123,19 +123,6 @@ SimulationConfig loading_config(const Scene& scene, double smallest_radius) {
   return config;
 }
 
-// Optional parts of a scene whose state a checkpoint cannot hold yet (core/checkpoint.hpp):
-// checkpoints are refused up front rather than restarts coming out different.
-template <int Dim>
-std::vector<std::string> parts_without_checkpoints(const Scene& scene) {
-  std::vector<std::string> parts;
-  if (scene.acoustic_emission.enabled &&
-      !(SavesCheckpoint<AcousticEmission<Dim>>::value && SavesCheckpoint<AeCatalogue>::value))
-    parts.push_back("acoustic_emission (its open events)");
-  if (scene.membrane.enabled && !SavesCheckpoint<MembraneCoupling<Dim>>::value) parts.push_back("membrane");
-  if (scene.dic.enabled) parts.push_back("dic");
-  return parts;
-}
-
 // Keys that may differ between a run and its restart: they change no result.
 bool free_at_restart(const std::string& key) {
   return key.rfind("checkpoint.", 0) == 0 || key.rfind("faults.", 0) == 0 || key == "output.file" ||
@@ -153,7 +140,6 @@ struct CheckpointSchedule {
   std::string scene_path;            // for the restart command in messages
   int interval_steps = 0;
   double interval_seconds = 0;
-  std::vector<std::string> unsaved;  // parts a checkpoint cannot hold: then none is written
   long last_step = -1;               // step of the last checkpoint written or restarted from
   std::string last_path;             // and its file
   Clock::time_point last_time = Clock::now();
@@ -334,6 +320,10 @@ class LaboratoryTest {
       auto g = w.group("acoustic_emission");
       ae_->save_checkpoint(w);
     }
+    if (surface_) {
+      auto g = w.group("surface");
+      surface_->save_checkpoint(w);
+    }
     {
       auto g = w.group("summary");
       const auto& s = summary_;
@@ -379,6 +369,10 @@ class LaboratoryTest {
       auto g = r.group("acoustic_emission");
       ae_->load_checkpoint(r);
     }
+    if (surface_) {
+      auto g = r.group("surface");
+      surface_->load_checkpoint(r);
+    }
     {
       auto g = r.group("summary");
       auto& s = summary_;
@@ -410,23 +404,18 @@ class LaboratoryTest {
   // SIGTERM asked for (after a checkpoint, with the output flushed).
   void between_steps() {
     const int signal_number = stop_signal();
-    const bool can_save = checkpoints_.unsaved.empty();
-    if (can_save && (signal_number != 0 || checkpoints_.due(sim_.step_count()))) write_checkpoint();
+    if (signal_number != 0 || checkpoints_.due(sim_.step_count())) write_checkpoint();
     if (signal_number == 0) return;
     out_->flush();
     std::string message = std::string("stopped by ") + signal_name(signal_number) + " at step " +
                           std::to_string(sim_.step_count()) + " (" + (stage_ == Stage::kLoading ? "loading" : "confining") +
                           " stage, its step " + std::to_string(stage_steps_) + "); the output \"" + out_->path() +
                           "\" holds everything up to here; ";
-    if (can_save) {
-      char size[96];
-      std::snprintf(size, sizeof size, " (%.3g MB, written in %.3g s)", last_checkpoint_bytes_ / 1e6,
-                    last_checkpoint_seconds_);
-      message += "checkpoint \"" + checkpoints_.path + "\"" + size + "; go on with: fjdem run " + checkpoints_.scene_path +
-                 " --restart " + checkpoints_.path + (scene_.overrides.empty() ? "" : " and the same --set overrides");
-    } else {
-      message += "no checkpoint: a checkpoint cannot hold the state of " + checkpoints_.unsaved.front() + " yet";
-    }
+    char size[96];
+    std::snprintf(size, sizeof size, " (%.3g MB, written in %.3g s)", last_checkpoint_bytes_ / 1e6,
+                  last_checkpoint_seconds_);
+    message += "checkpoint \"" + checkpoints_.path + "\"" + size + "; go on with: fjdem run " + checkpoints_.scene_path +
+               " --restart " + checkpoints_.path + (scene_.overrides.empty() ? "" : " and the same --set overrides");
     throw Interrupted(message, signal_number);
   }
 
@@ -749,20 +738,12 @@ std::string checkpoint_path(const Scene& scene, const std::string& output) {
   return scene.checkpoint.file.empty() ? default_checkpoint_path(output) : scene.checkpoint.file;
 }
 
-template <int Dim>
-CheckpointSchedule checkpoint_schedule(const Scene& scene, const RunOptions& options, const std::string& output) {
+CheckpointSchedule checkpoint_schedule(const Scene& scene, const std::string& output) {
   CheckpointSchedule c;
   c.path = checkpoint_path(scene, output);
   c.scene_path = scene.source_name;
   c.interval_steps = scene.checkpoint.interval_steps;
   c.interval_seconds = 60.0 * scene.checkpoint.interval_minutes;
-  c.unsaved = parts_without_checkpoints<Dim>(scene);
-  const bool periodic = c.interval_steps > 0 || c.interval_seconds > 0;
-  if (!c.unsaved.empty() && periodic && !options.pack_only)
-    throw InputError("checkpoint.interval_steps = " + std::to_string(c.interval_steps) +
-                     ", checkpoint.interval_minutes = " + std::to_string(scene.checkpoint.interval_minutes) +
-                     ": a checkpoint cannot hold the state of " + c.unsaved.front() +
-                     " yet; switch off the periodic checkpoints or " + c.unsaved.front());
   return c;
 }
 
@@ -867,7 +848,7 @@ RunSummary run_dimension(const Scene& scene, const RunOptions& options) {
   const bool restart = !options.restart.empty();
   RestartPoint restart_point;
   if (restart) restart_point = open_restart(scene, options, summary.output_file);
-  const CheckpointSchedule checkpoints = checkpoint_schedule<Dim>(scene, options, summary.output_file);
+  const CheckpointSchedule checkpoints = checkpoint_schedule(scene, summary.output_file);
   // The files are checked before any step: before packing, or once the specimen is read.
   const bool packs = !restart && scene.specimen.load_from.empty();
   if (packs) check_run_files<Dim>(scene, options, summary.output_file, draw_radii(scene).size(), false);

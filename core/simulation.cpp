@@ -484,26 +484,6 @@ double Simulation<Dim>::unbalanced_force_ratio() const {
 
 namespace {
 
-template <class Part>
-void save_part(CheckpointWriter& w, const char* group, const Part& part) {
-  if constexpr (SavesCheckpoint<Part>::value) {
-    auto g = w.group(group);
-    part.save_checkpoint(w);
-  } else {
-    throw RuntimeError(std::string("a checkpoint cannot hold the state of ") + group + " yet");
-  }
-}
-
-template <class Part>
-void load_part(CheckpointReader& r, const char* group, Part& part) {
-  if constexpr (SavesCheckpoint<Part>::value) {
-    auto g = r.group(group);
-    part.load_checkpoint(r);
-  } else {
-    r.fail(std::string("a checkpoint cannot hold the state of ") + group + " yet");
-  }
-}
-
 template <int Dim>
 void save_loads(CheckpointWriter& w, const std::vector<WallLoad<Dim>>& loads) {
   std::vector<double> force, normal_force, stiffness, elastic, power;
@@ -540,14 +520,6 @@ void load_loads(CheckpointReader& r, std::vector<WallLoad<Dim>>& loads) {
 }
 
 }  // namespace
-
-template <int Dim>
-std::vector<std::string> Simulation<Dim>::unsaved_parts() const {
-  std::vector<std::string> parts;
-  if (ae_ && !SavesCheckpoint<AcousticEmission<Dim>>::value) parts.push_back("acoustic emission (open events)");
-  if (membrane_ && !SavesCheckpoint<MembraneCoupling<Dim>>::value) parts.push_back("the membrane");
-  return parts;
-}
 
 template <int Dim>
 void Simulation<Dim>::save_state(CheckpointWriter& w) const {
@@ -661,13 +633,17 @@ void Simulation<Dim>::save_state(CheckpointWriter& w) const {
     w.view("position", Kokkos::subview(cracks_.position, used, Kokkos::ALL()));
     w.view("where", Kokkos::subview(cracks_.where, used, Kokkos::ALL()));
   }
-  if (ae_) save_part(w, "acoustic_emission", *ae_);
+  if (ae_) {
+    auto g = w.group("acoustic_emission");
+    ae_->save_checkpoint(w);
+  }
   if (membrane_) {
     {
       auto l = w.group("membrane_load");
       save_loads<Dim>(w, {membrane_load_});
     }
-    save_part(w, "membrane", *membrane_);
+    auto g = w.group("membrane");
+    membrane_->save_checkpoint(w);
   }
 }
 
@@ -787,7 +763,10 @@ void Simulation<Dim>::load_state(CheckpointReader& r) {
     r.view_into("position", Kokkos::subview(cracks_.position, used, Kokkos::ALL()));
     r.view_into("where", Kokkos::subview(cracks_.where, used, Kokkos::ALL()));
   }
-  if (ae_) load_part(r, "acoustic_emission", *ae_);
+  if (ae_) {
+    auto g = r.group("acoustic_emission");
+    ae_->load_checkpoint(r);
+  }
   if (membrane_) {
     {
       auto l = r.group("membrane_load");
@@ -796,7 +775,8 @@ void Simulation<Dim>::load_state(CheckpointReader& r) {
       if (loads.size() != 1) r.fail("the membrane load is not one row");
       membrane_load_ = loads[0];
     }
-    load_part(r, "membrane", *membrane_);
+    auto g = r.group("membrane");
+    membrane_->load_checkpoint(r);
   }
 }
 

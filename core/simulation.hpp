@@ -156,8 +156,6 @@ class Simulation {
   // docs/checkpoint.md). load_state needs a simulation built from the same scene and specimen.
   void save_state(CheckpointWriter& w) const;
   void load_state(CheckpointReader& r);
-  // Optional parts attached whose state a checkpoint cannot hold yet (empty: it holds everything).
-  std::vector<std::string> unsaved_parts() const;
 
   // NaN/Inf in the particle state, escaped particles, kinetic-energy blow-up: throws a
   // RuntimeError naming the particle, the step and the quantity. (Public only because nvcc does

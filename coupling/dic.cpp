@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "core/checkpoint.hpp"
 #include "core/errors.hpp"
 #include "membrane.hpp"
 #include "membrane_coupling.hpp"
@@ -293,6 +294,51 @@ DicField VirtualDic<Dim>::evaluate(const Particles<Dim>& p) {
     }
   }
   return evaluate_dic(surface_, current_, scalar_);
+}
+
+namespace {
+
+void save_points(CheckpointWriter& w, const std::string& name, const std::vector<Eigen::Vector3d>& points) {
+  std::vector<double> flat;
+  for (const auto& p : points) flat.insert(flat.end(), p.data(), p.data() + 3);
+  w.vector(name, flat);
+}
+
+std::vector<Eigen::Vector3d> load_points(const CheckpointReader& r, const std::string& name) {
+  const auto flat = r.vector<double>(name);
+  if (flat.size() % 3 != 0) r.fail(name + " holds " + std::to_string(flat.size()) + " values, not triples");
+  std::vector<Eigen::Vector3d> points(flat.size() / 3);
+  for (std::size_t a = 0; a < points.size(); ++a) points[a] = Eigen::Vector3d(flat[3 * a], flat[3 * a + 1], flat[3 * a + 2]);
+  return points;
+}
+
+}  // namespace
+
+template <int Dim>
+void VirtualDic<Dim>::save_checkpoint(CheckpointWriter& w) const {
+  save_points(w, "reference", surface_.reference);
+  save_points(w, "horizontal", surface_.horizontal);
+  save_points(w, "current", current_);
+  save_points(w, "particles_reference", particles_reference_);
+  w.vector("window_start", weights_.start);
+  w.vector("window_particle", weights_.particle);
+  w.vector("window_weight", weights_.weight);
+  w.value("particle_copies", particle_copies_);
+}
+
+template <int Dim>
+void VirtualDic<Dim>::load_checkpoint(CheckpointReader& r) {
+  const std::size_t points = surface_.reference.size();
+  surface_.reference = load_points(r, "reference");
+  surface_.horizontal = load_points(r, "horizontal");
+  current_ = load_points(r, "current");
+  if (surface_.reference.size() != points || current_.size() != points)
+    r.fail("the DIC points are not the " + std::to_string(points) + " of this scene");
+  particles_reference_ = load_points(r, "particles_reference");
+  weights_.start = r.vector<int>("window_start");
+  weights_.particle = r.vector<int>("window_particle");
+  weights_.weight = r.vector<double>("window_weight");
+  particle_copies_ = r.integer("particle_copies");
 }
 
 template class VirtualDic<2>;

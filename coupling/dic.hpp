@@ -22,6 +22,8 @@ namespace fjdem {
 
 template <int Dim>
 class MembraneCoupling;
+class CheckpointWriter;
+class CheckpointReader;
 
 enum class DicScalar { kAxial, kHoop, kMaxShear, kEquivalent };
 // "axial" | "hoop" | "lateral" (the same component as hoop) | "max_shear" | "equivalent".
@@ -96,6 +98,9 @@ class VirtualDic {
   // Current positions of the points in the last evaluation (3D coordinates as in DicSurface).
   const std::vector<Eigen::Vector3d>& current() const { return current_; }
   long particle_copies() const { return particle_copies_; }  // device->host copies of x
+  // The reference, the windows and the last evaluation (core/checkpoint.hpp).
+  void save_checkpoint(CheckpointWriter& w) const;
+  void load_checkpoint(CheckpointReader& r);
 
  private:
   std::vector<Eigen::Vector3d> particle_positions(const Particles<Dim>& p);

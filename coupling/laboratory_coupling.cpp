@@ -5,6 +5,8 @@
 #include <cstdio>
 #include <sstream>
 
+#include "core/checkpoint.hpp"
+
 namespace fjdem {
 
 template <int Dim>
@@ -208,6 +210,57 @@ void LaboratorySurface<Dim>::finish(const CurveAnalysis& curve, OutputFile& out)
                                   st.deviation_to, st.growth_rate, st.log_growth_rate,
                                   static_cast<double>(st.sample_to), static_cast<double>(frame)});
   }
+}
+
+template <int Dim>
+void LaboratorySurface<Dim>::save_checkpoint(CheckpointWriter& w) const {
+  if (dic_) {
+    auto g = w.group("dic");
+    dic_->save_checkpoint(w);
+  }
+  w.records("series", series_);
+  w.vector("frame_of", frame_of_);
+  w.value("height0", height0_);
+  w.value("last_pressure", last_pressure_);
+  w.value("pressure_sum", pressure_sum_);
+  w.value("pressure_samples", pressure_samples_);
+  w.value("frames", frames_);
+  w.value("seconds", std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count());
+  const auto& s = summary_;
+  w.value("confined_pressure", s.confined_pressure);
+  w.value("loading_pressure_mean", s.loading_pressure_mean);
+  w.value("loading_pressure_min", s.loading_pressure_min);
+  w.value("loading_pressure_max", s.loading_pressure_max);
+  w.value("dic_evaluations", s.dic_evaluations);
+  w.value("dic_frames", s.dic_frames);
+  w.value("dic_particle_copies", s.dic_particle_copies);
+}
+
+template <int Dim>
+void LaboratorySurface<Dim>::load_checkpoint(CheckpointReader& r) {
+  if (dic_) {
+    auto g = r.group("dic");
+    dic_->load_checkpoint(r);
+  }
+  series_ = r.records<DicSample>("series");
+  frame_of_ = r.vector<int>("frame_of");
+  if (frame_of_.size() != series_.size()) r.fail("the DIC series and its frame list differ in length");
+  height0_ = r.real("height0");
+  last_pressure_ = r.real("last_pressure");
+  pressure_sum_ = r.real("pressure_sum");
+  pressure_samples_ = r.integer("pressure_samples");
+  frames_ = r.integer("frames");
+  // The stage's wall-clock time goes on from the checkpoint's.
+  start_ = std::chrono::steady_clock::now() -
+           std::chrono::duration_cast<std::chrono::steady_clock::duration>(std::chrono::duration<double>(r.real("seconds")));
+  auto& s = summary_;
+  s.confined_pressure = r.real("confined_pressure");
+  s.loading_pressure_mean = r.real("loading_pressure_mean");
+  s.loading_pressure_min = r.real("loading_pressure_min");
+  s.loading_pressure_max = r.real("loading_pressure_max");
+  s.dic_evaluations = r.integer("dic_evaluations");
+  s.dic_frames = r.integer("dic_frames");
+  s.dic_particle_copies = r.integer("dic_particle_copies");
 }
 
 std::string format_membrane_summary(const MembraneRunSummary& s) {

@@ -53,6 +53,11 @@ class LaboratorySurface {
   // After the curve analysis: the stages against S, into dic_stages and the summary.
   void finish(const CurveAnalysis& curve, OutputFile& out);
 
+  // The DIC and the series and summary kept so far (core/checkpoint.hpp); the membrane itself is
+  // the simulation's.
+  void save_checkpoint(CheckpointWriter& w) const;
+  void load_checkpoint(CheckpointReader& r);
+
  private:
   void evaluate_dic(const Particles<Dim>& p, const Simulation<Dim>& sim, OutputFile& out);
 

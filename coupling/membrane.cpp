@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "core/checkpoint.hpp"
 #include "core/errors.hpp"
 
 namespace fjdem {
@@ -389,6 +390,24 @@ long Membrane<Dim>::relax(const Points& external, double tolerance, long max_ste
     if (worst <= tolerance * scale) return step;
   }
   return max_steps;
+}
+
+template <int Dim>
+void Membrane<Dim>::save_checkpoint(CheckpointWriter& w) const {
+  w.values("x", x_.data(), x_.size());
+  w.values("v", v_.data(), v_.size());
+  w.values("mass", mass_.data(), mass_.size());
+  w.value("pressure", pressure_);
+  w.value("damping_coefficient", alpha_);
+}
+
+template <int Dim>
+void Membrane<Dim>::load_checkpoint(CheckpointReader& r) {
+  r.values_into("x", x_.data(), x_.size());
+  r.values_into("v", v_.data(), v_.size());
+  r.values_into("mass", mass_.data(), mass_.size());
+  pressure_ = r.real("pressure");
+  alpha_ = r.real("damping_coefficient");
 }
 
 template class Membrane<2>;

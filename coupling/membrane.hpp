@@ -12,6 +12,9 @@
 
 namespace fjdem {
 
+class CheckpointWriter;
+class CheckpointReader;
+
 struct MembraneMaterial {
   double thickness = 0.5e-3;  // tm, m
   double modulus = 1.5e6;     // Em, Pa (latex / neoprene sleeve)
@@ -113,6 +116,11 @@ class Membrane {
   // largest unbalanced nodal force is below tolerance x the largest pressure load; returns the
   // steps taken.
   long relax(const Points& external, double tolerance, long max_steps);
+
+  // The nodal state, the masses as raised, the pressure and the damping (core/checkpoint.hpp);
+  // loading needs a membrane built from the same mesh.
+  void save_checkpoint(CheckpointWriter& w) const;
+  void load_checkpoint(CheckpointReader& r);
 
  private:
   // Reference data of one element: volume (A0 tm, or L0 tm), shape-function gradients in the

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <map>
 
+#include "core/checkpoint.hpp"
 #include "core/compat.hpp"
 #include "core/errors.hpp"
 
@@ -246,6 +247,62 @@ void MembraneCoupling<Dim>::set_time_step(double dt, const ContactLaw& law) {
   }
   membrane_.set_damping_coefficient(2.0 * membrane_.material().damping * omega);
   counters_.mass_scale = scale;
+}
+
+template <int Dim>
+void MembraneCoupling<Dim>::save_checkpoint(CheckpointWriter& w) const {
+  {
+    auto g = w.group("fem");
+    membrane_.save_checkpoint(w);
+  }
+  // The lists as they are, not rebuilt: a rebuild at the restart would see other positions.
+  const auto& m = facets_;
+  w.view("node_state", m.node_state);
+  w.records("grid", std::vector<FacetGrid>{m.grid});
+  w.view("cell_start", m.cell_start);
+  w.view("cell_facets", m.cell_facets);
+  w.view("candidate_count", m.candidate_count);
+  w.view("candidate", m.candidate);
+  w.view("shear", m.shear);
+  w.view("node_start", m.node_start);
+  w.view("node_entries", m.node_entries);
+  w.values("nodal_force", nodal_force_.data(), nodal_force_.size());
+  w.values("x_at_rebuild", x_at_rebuild_.data(), x_at_rebuild_.size());
+  w.values("x_at_coupling", x_at_coupling_.data(), x_at_coupling_.size());
+  w.records("counters", std::vector<MembraneCounters>{counters_});
+  w.value("pending_dt", pending_dt_);
+  w.value("steps_since_coupling", steps_since_coupling_);
+  w.value("gather_due", gather_due_);
+}
+
+template <int Dim>
+void MembraneCoupling<Dim>::load_checkpoint(CheckpointReader& r) {
+  {
+    auto g = r.group("fem");
+    membrane_.load_checkpoint(r);
+  }
+  auto& m = facets_;
+  r.view_into("node_state", m.node_state);
+  const auto grid = r.records<FacetGrid>("grid");
+  if (grid.size() != 1) r.fail("the membrane's facet grid is not one record");
+  m.grid = grid[0];
+  m.cell_start = r.view<Kokkos::View<int*>>("cell_start", "membrane_cell_start");
+  m.cell_facets = r.view<Kokkos::View<int*>>("cell_facets", "membrane_cell_facets");
+  r.view_into("candidate_count", m.candidate_count);
+  r.view_into("candidate", m.candidate);
+  r.view_into("shear", m.shear);
+  r.view_into("node_start", m.node_start);
+  m.node_entries = r.view<Kokkos::View<int*>>("node_entries", "membrane_node_entries");
+  r.values_into("nodal_force", nodal_force_.data(), nodal_force_.size());
+  x_at_rebuild_.resize(Dim, membrane_.node_count());
+  r.values_into("x_at_rebuild", x_at_rebuild_.data(), x_at_rebuild_.size());
+  r.values_into("x_at_coupling", x_at_coupling_.data(), x_at_coupling_.size());
+  const auto counters = r.records<MembraneCounters>("counters");
+  if (counters.size() != 1) r.fail("the membrane's counters are not one record");
+  counters_ = counters[0];
+  pending_dt_ = r.real("pending_dt");
+  steps_since_coupling_ = static_cast<int>(r.integer("steps_since_coupling"));
+  gather_due_ = r.flag("gather_due");
 }
 
 template <int Dim>

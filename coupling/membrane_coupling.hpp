@@ -56,6 +56,11 @@ class MembraneCoupling {
   const Points& nodal_contact_force() const { return nodal_force_; }
   const MembraneFacets<Dim>& facets() const { return facets_; }
 
+  // The FEM state, the device candidate lists with their shear history, and the exchange's own
+  // state (core/checkpoint.hpp); loading follows attach() on the same specimen.
+  void save_checkpoint(CheckpointWriter& w) const;
+  void load_checkpoint(CheckpointReader& r);
+
   // Mean over the node rows of the enclosed cross-section (3D, m^2) or of the width (2D, m).
   double cross_section() const;
   // Current area of the membrane (m^2; 2D: length x unit thickness).

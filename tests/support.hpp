@@ -41,7 +41,8 @@ Particles<Dim> make_particles(const std::vector<std::array<double, 3>>& x, const
   return p;
 }
 
-// A 1D double dataset, e.g. "/time_series/axial_strain".
+// Every value of a dataset as doubles, row-major, e.g. "/time_series/axial_strain" or the
+// (rows, 3) "/dic_frames/u".
 inline std::vector<double> read_column(const std::string& path, const std::string& dataset) {
   const hid_t file = H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
   if (file < 0) throw std::runtime_error("cannot open " + path);
@@ -51,9 +52,8 @@ inline std::vector<double> read_column(const std::string& path, const std::strin
     throw std::runtime_error("no dataset " + dataset + " in " + path);
   }
   const hid_t space = H5Dget_space(set);
-  hsize_t n = 0;
-  H5Sget_simple_extent_dims(space, &n, nullptr);
-  std::vector<double> values(n);
+  const hssize_t n = H5Sget_simple_extent_npoints(space);
+  std::vector<double> values(n > 0 ? static_cast<std::size_t>(n) : 0);
   if (n > 0) H5Dread(set, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, values.data());
   H5Sclose(space);
   H5Dclose(set);

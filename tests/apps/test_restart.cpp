@@ -36,24 +36,25 @@ std::string loading(const fs::path& specimen) {
 }
 
 // The small specimen, packed once per test with shortened packing stages.
-fs::path packed_specimen(const std::string& name) {
+fs::path packed_specimen(const std::string& name, const std::string& scene = kScene) {
   const fs::path out = fjdem::testing::scratch(name);
-  const auto r = run_command(std::string(FJDEM_BINARY) + " pack " + kScene + " --quiet --output " + out.string() +
+  const auto r = run_command(std::string(FJDEM_BINARY) + " pack " + scene + " --quiet --output " + out.string() +
                              " --set specimen.expansion_steps=1000 --set specimen.max_relax_steps=6000");
   REQUIRE(r.code == 0);
   return out;
 }
 
-fjdem::testing::CommandResult fjdem_run(const std::string& args) {
-  return run_command(std::string(FJDEM_BINARY) + " run " + kScene + " " + args);
+fjdem::testing::CommandResult fjdem_run(const std::string& args, const std::string& scene = kScene) {
+  return run_command(std::string(FJDEM_BINARY) + " run " + scene + " " + args);
 }
 
 // fjdem started in the background (exec'd, so that the pid is fjdem's own).
 struct Background {
   pid_t pid = -1;
   fs::path log;
-  explicit Background(const std::string& args) : log(fjdem::testing::scratch("background.log")) {
-    const std::string command = "exec " + std::string(FJDEM_BINARY) + " run " + kScene + " " + args + " > " +
+  explicit Background(const std::string& args, const std::string& scene = kScene)
+      : log(fjdem::testing::scratch("background.log")) {
+    const std::string command = "exec " + std::string(FJDEM_BINARY) + " run " + scene + " " + args + " > " +
                                 log.string() + " 2>&1";
     pid = fork();
     if (pid == 0) {
@@ -87,9 +88,9 @@ bool wait_for(const fs::path& path, double seconds) {
 // has written `checkpoints` of them and `after_ms` more have passed, and restarts it from the
 // last one. Each checkpoint replaces the last by a rename, so a new inode is a new checkpoint.
 fjdem::testing::CommandResult kill_and_restart(const std::string& args, const fs::path& out, const fs::path& checkpoint,
-                                               size_t checkpoints, int after_ms) {
+                                               size_t checkpoints, int after_ms, const std::string& scene = kScene) {
   const std::string with_checkpoints = args + " --set checkpoint.interval_steps=400";
-  Background run(with_checkpoints + " --output " + out.string());
+  Background run(with_checkpoints + " --output " + out.string(), scene);
   REQUIRE(wait_for(checkpoint, 120));
   std::vector<ino_t> seen;
   for (int k = 0; k < 200000 && seen.size() < checkpoints; ++k) {
@@ -101,7 +102,7 @@ fjdem::testing::CommandResult kill_and_restart(const std::string& args, const fs
   kill(run.pid, SIGKILL);
   const int status = run.wait_status();
   if (!(WIFSIGNALED(status) && WTERMSIG(status) == SIGKILL)) WARN("the run ended before the kill: " << run.output());
-  return fjdem_run(with_checkpoints + " --restart " + checkpoint.string());
+  return fjdem_run(with_checkpoints + " --restart " + checkpoint.string(), scene);
 }
 
 // Every column of the tables that carry results, and the particle frames, equal to the bit.
@@ -231,6 +232,47 @@ TEST_CASE("with acoustic emission on, a run killed with SIGKILL and restarted gi
   const std::string xdmf = text_of(fs::path(reference).replace_extension(".xmf"));
   CHECK(std::count(xdmf.begin(), xdmf.end(), '\n') > 100);
   CHECK(xdmf == text_of(fs::path(out).replace_extension(".xmf")));
+}
+
+TEST_CASE("with the membrane and the virtual DIC on, a run killed with SIGKILL and restarted gives the uninterrupted "
+          "run's membrane, DIC series and DIC frames to the bit",
+          "[checkpoint][membrane]") {
+  // 3D: a triaxial test in the membrane, DIC on its nodes; 2D: the same in a 2D membrane, DIC
+  // on a grid of particle windows. Both confine for about 500 steps, then load with a DIC
+  // evaluation every 100 steps; the kill falls in the loading stage, after the 4th checkpoint.
+  const std::string membrane_3d = std::string(FJDEM_SOURCE_DIR) + "/scenes/tests/small_membrane_3d.toml";
+  const std::string triaxial_2d = " --set loading.mode='\"triaxial\"' --set loading.confining_stress=1e6"
+                                  " --set loading.lateral='\"membrane\"' --set membrane.enabled=true"
+                                  " --set dic.enabled=true --set loading.max_axial_strain=0.006";
+  struct Case {
+    std::string name, scene, extra;
+  };
+  for (const Case& c : {Case{"3d", membrane_3d, " --set loading.max_axial_strain=0.003"}, Case{"2d", kScene, triaxial_2d}}) {
+    SECTION(c.name) {
+      const fs::path specimen = packed_specimen("restart_membrane_" + c.name + "_specimen.h5", c.scene);
+      const std::string args = " --quiet --set specimen.load_from='\"" + specimen.string() + "\"'" + c.extra;
+      const fs::path reference = fjdem::testing::scratch("uninterrupted_membrane_" + c.name + ".h5");
+      REQUIRE(fjdem_run(args + " --output " + reference.string(), c.scene).code == 0);
+      REQUIRE(read_column(reference.string(), "/dic/step").size() > 10);
+
+      const fs::path out = fjdem::testing::scratch("killed_membrane_" + c.name + ".h5");
+      const fs::path checkpoint = fjdem::testing::scratch("killed_membrane_" + c.name + ".ckpt.h5");
+      const auto r = kill_and_restart(args, out, checkpoint, 4, 0, c.scene);
+      INFO(r.output);
+      REQUIRE(r.code == 0);
+      CHECK_THAT(r.output, Catch::Contains("restarted from step"));
+      require_same_results(reference, out);
+      for (const std::string& dataset :
+           {"/membrane/contact_pressure", "/membrane/cross_section", "/membrane/lateral_area", "/membrane/rebuilds",
+            "/dic/step", "/dic/deviation", "/dic/frame", "/dic_frames/x", "/dic_frames/u", "/dic_frames/strain",
+            "/dic_cells/corners", "/dic_stages/deviation_to"}) {
+        INFO(dataset);
+        const auto expected = read_column(reference.string(), dataset);
+        REQUIRE(!expected.empty());
+        CHECK(expected == read_column(out.string(), dataset));
+      }
+    }
+  }
 }
 
 TEST_CASE("damaged checkpoints are refused with exit 2; a NaN planted in one is reported with particle and step",
