@@ -160,15 +160,25 @@ KOKKOS_INLINE_FUNCTION JointStep<Dim> flat_joint_step(const FlatJointLaw& law, c
   const Vec<Dim>& n = g.normal;
   const double rbar = law.radius_multiplier * compat::min(ra, rb);
   const int count = law.element_count(Dim);
+  const double kn = law.modulus / (ra + rb);  // per unit area (spec: flat-joint.md, Stiffness)
+  const double ks = kn / law.stiffness_ratio;
   if (law.separation_gap > 0.0 && g.gap > law.separation_gap) {
     // The surfaces are further apart than any joint was installed: no interface is left. Element
     // gaps follow the relative rotation, so after large rolling a bonded element can still read
     // "closed"; it is torn off here, in tension.
     for (int e = 0; e < count; ++e) {
+      // The energy its springs held the step before is released: by the bond, or lost as slip.
+      double area, off[2];
+      element_geometry<Dim>(law, e, rbar, area, off);
+      const double fn = elem.normal(e), fs0 = elem.shear(e, 0), fs1 = Dim == 3 ? elem.shear(e, 1) : 0.0;
+      const double held = 0.5 * fn * fn / (kn * area) + 0.5 * (fs0 * fs0 + fs1 * fs1) / (ks * area);
       if (elem.state(e) == kBonded) {
         elem.state(e) = kUnbonded;
         elem.on_crack(e, kTensionCrack, g.point);
         out.lost.v[kCracksFormed] += 1.0;
+        out.lost.v[kBreakageLoss] += held;
+      } else {
+        out.lost.v[kSlipLoss] += held;
       }
       elem.normal(e) = 0.0;
       for (int k = 0; k < Dim - 1; ++k) elem.shear(e, k) = 0.0;
@@ -176,8 +186,6 @@ KOKKOS_INLINE_FUNCTION JointStep<Dim> flat_joint_step(const FlatJointLaw& law, c
     out.separated = true;
     return out;
   }
-  const double kn = law.modulus / (ra + rb);  // per unit area (spec: flat-joint.md, Stiffness)
-  const double ks = kn / law.stiffness_ratio;
   const Spin<Dim> dtheta = dt * (wb - wa);
   if constexpr (Dim == 3) t1 += dt * cross(0.5 * (wa + wb), t1);
   Vec<Dim> t2;

@@ -41,7 +41,7 @@ struct ContactForce {
   Vec<Dim> on_b;             // force on body b, N (a gets the opposite)
   double normal_stiffness;   // kn, N/m, 0 when not touching
   double elastic_energy;     // J stored now
-  double dissipated;         // J lost this step to slip and dashpots
+  double dissipated;         // J lost this step to slip, dashpots and shear springs let go
   bool touching;
 };
 
@@ -53,12 +53,7 @@ KOKKOS_INLINE_FUNCTION ContactForce<Dim> linear_contact_law(const Vec<Dim>& n, d
                                                             double kn, double mass, const ContactLaw& law,
                                                             double dt, Vec<Dim>& shear_force) {
   ContactForce<Dim> out{Vec<Dim>::zero(), 0.0, 0.0, 0.0, false};
-  if (gap >= 0.0) {
-    shear_force = Vec<Dim>::zero();
-    return out;
-  }
   const double ks = kn / law.stiffness_ratio;
-  const double normal_force = -kn * gap;  // compression, pushes b along n
 
   // Keep the shear force in the current tangent plane, with its magnitude.
   const Vec<Dim> old_force = shear_force;
@@ -71,6 +66,14 @@ KOKKOS_INLINE_FUNCTION ContactForce<Dim> linear_contact_law(const Vec<Dim>& n, d
   const Vec<Dim> du_t = du - du_n * n;
   const Vec<Dim> shear_step = dt * du_t;
   const Vec<Dim> fs_start = fs;
+  if (gap >= 0.0) {
+    // The shear spring lets go (as in PFC): the energy it held, counted as elastic the step
+    // before, is lost. Booked like slip below, with the force falling to zero over the step.
+    if (old_magnitude > 0.0) out.dissipated = -0.5 * dot(fs_start, shear_step) + 0.5 * dot(fs_start, fs_start) / ks;
+    shear_force = Vec<Dim>::zero();
+    return out;
+  }
+  const double normal_force = -kn * gap;  // compression, pushes b along n
   fs -= ks * shear_step;
   const double limit = law.friction * normal_force;
   const double magnitude = norm(fs);
