@@ -110,6 +110,7 @@ SimulationConfig loading_config(const Scene& scene, double smallest_radius) {
   }
   config.fault_check_interval = scene.faults.check_interval;
   config.kinetic_energy_factor = scene.faults.kinetic_energy_factor;
+  config.energy_error_limit = scene.faults.energy_error_limit;
   const auto& ae = scene.acoustic_emission;
   if (ae.enabled) {
     config.acoustic_emission = true;

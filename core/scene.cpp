@@ -133,6 +133,7 @@ const Key kKeys[] = {
 
     {FJDEM_KEY(faults.check_interval), at_least(1), "steps"},
     {FJDEM_KEY(faults.kinetic_energy_factor), above(1)},
+    {FJDEM_KEY(faults.energy_error_limit), at_least(0)},
 
     {FJDEM_KEY(membrane.enabled)},
     {FJDEM_KEY(membrane.thickness), above(0), "m"},

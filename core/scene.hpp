@@ -97,6 +97,7 @@ struct CheckpointParams {
 struct FaultParams {
   int check_interval = 10;              // steps between scans for NaN/Inf, escapes and blow-ups
   double kinetic_energy_factor = 10.0;  // blow-up: kinetic energy above this x the energy put in
+  double energy_error_limit = 0.5;      // unstable: energy-balance residual above this x the energy put in; 0 = off
 };
 
 // Fabric and contact-force anisotropy (docs/fabric.md): nothing is computed when not enabled.

@@ -139,6 +139,7 @@ KOKKOS_INLINE_FUNCTION double pair_uniform(std::uint64_t seed, int a, int b) {
 template <int Dim>
 JointCounts Simulation<Dim>::install_flat_joints(const JointInstallation& how) {
   if (!config_.flat_joints) throw InputError("flat joints are not enabled in this simulation");
+  const double elastic_before = energy().elastic;
   auto j = joints_;
   auto first = contacts_.first; auto second = contacts_.second; auto shear = contacts_.shear_force;
   auto x = particles_.x; auto radius = particles_.radius;
@@ -160,6 +161,9 @@ JointCounts Simulation<Dim>::install_flat_joints(const JointInstallation& how) {
     for (int k = 0; k < Dim; ++k) shear(c, k) = 0.0;
   });
   evaluate_forces(0.0);
+  // Joints are installed stress-free, so the energy the replaced contacts held leaves the model
+  // here by definition, not through a loss: the balance starts again from the installed state.
+  energy_.initial += energy().elastic - elastic_before;
   update_time_step();
   return joint_counts();
 }
@@ -383,7 +387,12 @@ void Simulation<Dim>::step() {
   double power_before[kMaxWalls];
   for (int w = 0; w < walls_.count; ++w) {
     auto& wall = walls_.wall[w];
-    power_before[w] = wall_loads_[w].power;
+    // The power of the forces at the start of the step with the velocity the wall moves at during
+    // it: a servo may have changed the velocity since the forces were evaluated. On a cylinder the
+    // force along each particle's radius is minus its normal component.
+    const WallLoad<Dim>& load = wall_loads_[w];
+    power_before[w] = dot(load.force, wall.velocity) -
+                      (wall.kind == kCylinderWall ? wall.radial_velocity * load.normal_force : 0.0);
     wall.point += dt * wall.velocity;
     wall.radius += dt * wall.radial_velocity;
   }
@@ -414,7 +423,28 @@ void Simulation<Dim>::step() {
   energy_.damping -= half_kick(particles_, dt, config_.local_damping, false);
   ++step_;
   time_ += dt;
-  if (config_.fault_check_interval > 0 && step_ % config_.fault_check_interval == 0) check_state();
+  if (config_.fault_check_interval > 0 && step_ % config_.fault_check_interval == 0) {
+    check_state();
+    check_energy_balance();
+  }
+}
+
+template <int Dim>
+void Simulation<Dim>::check_energy_balance() const {
+  if (config_.energy_error_limit <= 0.0) return;
+  const EnergyBalance e = energy();
+  // Friction, dashpots and damping book what they take, so an integrator that makes energy is not
+  // seen in the kinetic energy (docs/stability.md): it shows in the residual instead.
+  const double throughput = std::max(e.initial + std::fabs(e.wall_work) + std::fabs(e.gravity_work), e.stored());
+  const double residual = e.error();
+  if (!(std::fabs(residual) > config_.energy_error_limit * throughput)) return;
+  std::ostringstream msg;
+  msg.precision(6);
+  msg << "energy-balance error at step " << step_ << " (t = " << time_ << " s): the residual (stored + losses - initial"
+      << " - work in) is " << residual << " J, " << std::fabs(residual) / throughput << " times the energy put in or"
+      << " stored (" << throughput << " J), above faults.energy_error_limit = " << config_.energy_error_limit
+      << "; the integration makes or loses energy: the run is unstable (time step, loading speed or walls)";
+  throw RuntimeError(msg.str());
 }
 
 template <int Dim>

@@ -45,6 +45,10 @@ struct SimulationConfig {
   // Kinetic energy above this multiple of the energy put in (initial + work of walls and
   // gravity) is a blow-up; 0 = no such check (packing, whose radius growth does unbooked work).
   double kinetic_energy_factor = 0.0;
+  // Every fault_check_interval steps, an energy-balance residual |EnergyBalance::error()| above
+  // this fraction of the energy that went through the run (max of initial + |work of walls and
+  // gravity| and the stored energy) is energy made or lost by the integration; 0 = no such check.
+  double energy_error_limit = 0.0;
 };
 
 // What each wall feels from the particles, summed over them (on the particles: sign as given).
@@ -167,6 +171,8 @@ class Simulation {
  private:
   void evaluate_forces(double dt);
   void after_rebuild();
+  // The residual check of energy_error_limit; only at the end of a step, where the balance closes.
+  void check_energy_balance() const;
 
   Particles<Dim> particles_;
   WallSet<Dim> walls_;

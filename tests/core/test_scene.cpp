@@ -163,6 +163,9 @@ TEST_CASE("an out-of-range value is reported with key, line, value and allowed r
         "scene.toml:2: loading.mode = \"biaxial\": must be one of none|uniaxial|triaxial|brazilian");
   CHECK(error_of("[output]\nfile = \"\"\n") ==
         "scene.toml:2: output.file = \"\": must be a non-empty string");
+  CHECK(error_of("[faults]\nenergy_error_limit = -0.1\n") ==
+        "scene.toml:2: faults.energy_error_limit = -0.1: must be a number >= 0");
+  CHECK(error_of("[faults]\nenergy_error_limit = 0\n").empty());  // 0 switches the check off
   CHECK_THAT(error_of("[output]\nsample_interval = 3000000000\n"),
              Catch::Contains("output.sample_interval = 3000000000: must be an integer >= 1"));
 }
@@ -258,8 +261,8 @@ mode = "uniaxial"
     CHECK(n == 1);
   }
   // every key of scene.hpp: 55 of the core, 3 of [fabric], 9 of [acoustic_emission], 16 of [membrane],
-  // [dic] and loading.lateral, 3 of [checkpoint], 2 of [faults]
-  CHECK(resolved.size() == 55 + 3 + 9 + 16 + 3 + 2);
+  // [dic] and loading.lateral, 3 of [checkpoint], 3 of [faults]
+  CHECK(resolved.size() == 55 + 3 + 9 + 16 + 3 + 3);
   for (const char* key : {"title", "dimension", "seed", "specimen.shape", "specimen.load_from",
                           "material.radius_multiplier", "damping.viscous", "time.gravity",
                           "walls.lateral_friction", "loading.quasi_static_limit",

@@ -47,7 +47,8 @@ SimulationConfig undamped_config(const Scene& s) {
   c.safety = s.time.safety;
   c.fixed_dt = s.time.dt;
   c.force_dt = s.time.force_dt;
-  c.kinetic_energy_factor = 10.0;  // the laboratory's default fault check stays on
+  c.kinetic_energy_factor = 10.0;  // the laboratory's default fault checks stay on: a healthy
+  c.energy_error_limit = s.faults.energy_error_limit;  // run must never trip them
   c.fault_check_interval = 10;
   return c;
 }
@@ -73,6 +74,19 @@ Packed pack(const Scene& scene) {
   Packed out{pack_specimen<2>(scene, quiet), {}};
   out.particles = particles_from_specimen<2>(out.specimen, scene.material.density);
   return out;
+}
+
+// A copy with its own Views: a Simulation shares the Views it is given and moves them on.
+Particles<2> copy_of(const Particles<2>& p) {
+  Particles<2> q(p.count);
+  Kokkos::deep_copy(q.x, p.x);
+  Kokkos::deep_copy(q.v, p.v);
+  Kokkos::deep_copy(q.omega, p.omega);
+  Kokkos::deep_copy(q.radius, p.radius);
+  Kokkos::deep_copy(q.mass, p.mass);
+  Kokkos::deep_copy(q.inertia, p.inertia);
+  Kokkos::deep_copy(q.fixed, p.fixed);
+  return q;
 }
 
 WallSet<2> box(const SpecimenData& sp) { return container_walls<2>("rectangle", sp.width, 1.0, sp.height, 0.0, 0.0); }
@@ -118,9 +132,18 @@ Outcome run_unloaded(Simulation<2>& sim, long steps) {
 // is above the discretisation gain and far below a blow-up.
 constexpr double kGrowthTolerance = 0.25;
 
-enum class Balance { check, skip };
+// How far the balance residual may drift where contacts stick, slide and open (the shear springs
+// store energy and lose it at the opening). The opening is booked exactly for the step the force
+// falls to zero, so what is left is the same time-discretisation error as in the frictionless runs:
+// about (w dt)^2 of a contact's energy each time one starts or ends between two steps, but on an
+// energy that decays. Measured 0.9 % to 2.1 % of the initial energy over 2.5e4 steps (kappa = 1,
+// 2.5, 10 sticking; docs/stability.md), against 87 % to 99.9 % with the opening loss unbooked;
+// 5 % is the frictionless packings' discretisation error over the same steps (the last test case)
+// and 20 times below the loss that was missing.
+constexpr double kFrictionalResidualTolerance = 0.05;
 
-void require_bounded(const Outcome& o, long steps, bool expect_rebuilds = true, Balance balance = Balance::check) {
+void require_bounded(const Outcome& o, long steps, bool expect_rebuilds = true,
+                     double residual_tolerance = kGrowthTolerance) {
   // FJDEM_STABILITY_REPORT=1 prints the measured numbers of every case (docs/stability.md).
   if (std::getenv("FJDEM_STABILITY_REPORT"))
     std::printf("stability: dt %.4g s, critical %.4g s, steps %ld, max stored/initial %.4f, max |error|/initial %.3g, "
@@ -131,9 +154,9 @@ void require_bounded(const Outcome& o, long steps, bool expect_rebuilds = true, 
              << ", rebuilds " << o.rebuilds);
   REQUIRE(o.steps == steps);
   CHECK(o.max_stored < 1.0 + kGrowthTolerance);
-  // The balance residual (stored + losses - initial) has the same bound where every loss is
-  // booked; with sticking friction it is not (docs/stability.md, Defects found).
-  if (balance == Balance::check) CHECK(o.max_error < kGrowthTolerance);
+  // The balance residual (stored + losses - initial): every loss is booked, so what is left is
+  // the integrator's error.
+  CHECK(o.max_error < residual_tolerance);
   // Contacts were made and lost (the list was rebuilt): not a frozen lattice.
   if (expect_rebuilds) CHECK(o.rebuilds > 1);
 }
@@ -185,8 +208,18 @@ TEST_CASE("stiffness ratios kappa = 1, 2.5 and 10: energy bounded (rotational li
     // kappa) can only lower the rotational limit sqrt(I / sum(ks R^2 + bending)), never raise it.
     CHECK(sim.critical_dt() >= previous_critical);
     previous_critical = sim.critical_dt();
-    require_bounded(run_unloaded(sim, kSteps / 4), kSteps / 4, true, Balance::skip);
+    require_bounded(run_unloaded(sim, kSteps / 4), kSteps / 4, true, kFrictionalResidualTolerance);
   }
+}
+
+TEST_CASE("kappa = 10 with the default friction 0.3: the balance closes while contacts slide and open", "[stability]") {
+  Scene scene = small_scene(0.42e-3);
+  scene.material.stiffness_ratio = 10.0;
+  scene.material.friction = Scene{}.material.friction;
+  Packed pk = pack(scene);
+  shake(pk.particles, 1e-3 * wave_speed(scene), 2);
+  Simulation<2> sim(pk.particles, box(pk.specimen), undamped_config(scene));
+  require_bounded(run_unloaded(sim, kSteps / 4), kSteps / 4, true, kFrictionalResidualTolerance);
 }
 
 TEST_CASE("radius ratio 10: the small disks set the time step and the energy stays bounded", "[stability]") {
@@ -301,6 +334,7 @@ TEST_CASE("a forced time step of 2x the critical one is stopped by the run's fau
                     Catch::Contains("above the critical time step") && Catch::Contains("time.force_dt"));
   {
     config.force_dt = true;
+    config.energy_error_limit = 0.0;  // the kinetic check alone; the energy check is tested below
     Simulation<2> sim(pk.particles, box(pk.specimen), config);
     REQUIRE(sim.dt() == 2.0 * critical);
     std::string message;
@@ -350,3 +384,60 @@ TEST_CASE("the energy gain at safety 0.8 is time-discretisation error: halving d
   CHECK(gain[1] < 0.5 * gain[0]);
   CHECK(gain[1] < 0.02);
 }
+
+
+TEST_CASE("a forced time step of 2x and 3x the critical one is stopped by the energy-balance check although friction "
+          "and damping absorb the energy it makes",
+          "[stability]") {
+  // Friction and local damping book the energy an unstable integration makes as losses, so the
+  // kinetic energy stays small (docs/stability.md, D2). 2x the critical step is unstable on the
+  // jammed 100 MPa packing (coordination 4); the 0.1 MPa packing's loose contacts keep its real
+  // frequencies far below the engine's conservative bound, and it runs stably at 2x and 3x.
+  Scene scene = small_scene(0.42e-3);
+  scene.material.effective_modulus = 10e9;
+  scene.specimen.locked_in_stress = 100e6;
+  scene.material.friction = 0.3;  // the shipped defaults of friction and local damping
+  Packed pk = pack(scene);
+  shake(pk.particles, 1e-3 * wave_speed(scene), 6);
+  SimulationConfig config = undamped_config(scene);
+  config.local_damping = scene.damping.local;
+  REQUIRE(config.local_damping == 0.7);
+  REQUIRE(config.energy_error_limit == Scene{}.faults.energy_error_limit);
+  const double critical = Simulation<2>(pk.particles, box(pk.specimen), config).critical_dt();
+  config.force_dt = true;
+  for (double factor : {2.0, 3.0}) {
+    INFO(factor << " x critical");
+    config.fixed_dt = factor * critical;
+    {
+      // Without the energy check nothing stops it: the kinetic energy stays below 10x the energy put in.
+      SimulationConfig unchecked = config;
+      unchecked.energy_error_limit = 0.0;
+      Simulation<2> sim(copy_of(pk.particles), box(pk.specimen), unchecked);
+      CHECK_NOTHROW(sim.run(2000));
+      const auto e = sim.energy();
+      INFO("unchecked, 2000 steps: residual / initial " << e.error() / e.initial << ", kinetic / initial "
+                                                        << e.kinetic / e.initial);
+      if (std::getenv("FJDEM_STABILITY_REPORT"))
+        std::printf("stability: %gx critical unchecked, 2000 steps: residual/initial %.3g, kinetic/initial %.3g\n",
+                    factor, e.error() / e.initial, e.kinetic / e.initial);
+      CHECK(std::fabs(e.error()) > 10.0 * e.initial);  // yet the balance is far off
+    }
+    Simulation<2> sim(copy_of(pk.particles), box(pk.specimen), config);
+    std::string message;
+    try {
+      sim.run(20000);
+    } catch (const RuntimeError& e) {
+      message = e.what();
+    }
+    INFO("stopped at step " << sim.step_count() << ": " << message);
+    if (std::getenv("FJDEM_STABILITY_REPORT"))
+      std::printf("stability: %gx critical, friction 0.3, damping 0.7: stopped at step %ld: %s\n", factor,
+                  sim.step_count(), message.c_str());
+    REQUIRE_FALSE(message.empty());
+    CHECK_THAT(message, Catch::Contains("energy-balance error") && Catch::Contains("faults.energy_error_limit = 0.5") &&
+                            Catch::Contains("unstable") && Catch::Contains("at step " + std::to_string(sim.step_count())));
+    // Within a few check intervals: measured at step 50 (2x) and 10 (3x).
+    CHECK(sim.step_count() <= 100);
+  }
+}
+
