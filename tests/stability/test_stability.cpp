@@ -1,7 +1,8 @@
 // Stiff and extreme cases (issue 7, docs/stability.md): the automatic time step keeps the energy
 // of an unloaded, undamped packing bounded, or the run refuses to start; a forced time step of
-// twice the critical one is caught by the run's own fault check and stopped with a message
-// (frictionless and undamped; with friction or damping it is not: docs/stability.md, Defects).
+// twice the critical one is caught by the run's own fault checks and stopped with a message: by
+// the kinetic-energy check when frictionless and undamped, by the energy-balance check when
+// friction and damping absorb the energy it makes (docs/stability.md, Defects found and fixed).
 #include <catch2/catch.hpp>
 
 #include <algorithm>
