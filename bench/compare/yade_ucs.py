@@ -5,7 +5,7 @@
 #   yade -j1 -n -x bench/compare/yade_ucs.py --n 8000 --steps 500      (own lattice packing)
 #
 # --h5 reads the sphere packing of an fjdem pack file (/specimen/x, /specimen/radius, h5py), so
-# both codes start from the very same spheres; without it a randomly perturbed FCC lattice of about
+# both codes start from the very same spheres; without it a randomly perturbed FCC lattice of roughly
 # --n spheres in a cylinder is generated here. Packing and the first (bonding) step are not timed:
 # only O.run(steps, True) is, with time.time(). The last line is machine-readable:
 #   RESULT yade N=... steps=... seconds=... particle_steps_per_s=... threads=...
