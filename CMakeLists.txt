@@ -65,6 +65,8 @@ if(FJDEM_BUILD_BENCH)
   target_link_libraries(fjdem_bench_bandwidth PRIVATE fjdem_core)
   add_executable(fjdem_bench_membrane bench/membrane_cost.cpp)
   target_link_libraries(fjdem_bench_membrane PRIVATE fjdem_core)
+  add_executable(fjdem_bench_accuracy bench/accuracy.cpp)
+  target_link_libraries(fjdem_bench_accuracy PRIVATE fjdem_core)
 endif()
 
 if(FJDEM_BUILD_TESTS)
