@@ -197,6 +197,15 @@ class CheckpointReader {
   std::int64_t integer(const std::string& name) const;
   std::string text(const std::string& name) const;
   bool flag(const std::string& name) const { return integer(name) != 0; }
+  // A scalar by the type of `v`: what CheckpointWriter::value wrote from it. With it a part names
+  // its scalars once, in one visit(name, field) list that both its save and its load walk.
+  void value_into(const std::string& name, double& v) const { v = real(name); }
+  void value_into(const std::string& name, std::string& v) const { v = text(name); }
+  void value_into(const std::string& name, bool& v) const { v = flag(name); }
+  template <class T, std::enable_if_t<std::is_integral_v<T>, int> = 0>
+  void value_into(const std::string& name, T& v) const {
+    v = static_cast<T>(integer(name));
+  }
 
   // The shape of a dataset.
   std::vector<std::uint64_t> shape(const std::string& name) const;

@@ -305,16 +305,47 @@ class LaboratoryTest {
  private:
   enum class Stage : int { kStart = 0, kConfining = 1, kLoading = 2 };
 
+  // The scalars of the test and of its summary that a checkpoint holds, named once for
+  // save_state and load_state (Self const or not; Store the writer or the reader).
+  template <class Self, class Store, class Visit>
+  static void visit_scalars(Self& self, Store& store, Visit&& visit) {
+    visit("stage_steps", self.stage_steps_);
+    visit("height0", self.height0_);
+    visit("axial_strain", self.axial_strain_);
+    visit("lateral_strain", self.lateral_strain_);
+    visit("volumetric_strain", self.volumetric_strain_);
+    visit("rows", self.rows_);
+    visit("loading_stage", self.loading_stage_);
+    visit("last_fabric_step", self.last_fabric_step_);
+    auto g = store.group("summary");
+    auto& s = self.summary_;
+    visit("tension_cracks", s.tension_cracks);
+    visit("shear_cracks", s.shear_cracks);
+    visit("bonds_intact", s.bonds_intact);
+    visit("first_crack_strain", s.first_crack_strain);
+    visit("max_unbalanced_ratio", s.max_unbalanced_ratio);
+    visit("quasi_static_warnings", s.quasi_static_warnings);
+    visit("stop_reason", s.stop_reason);
+    visit("final_axial_strain", s.final_axial_strain);
+    visit("peak_stress", s.peak_stress);
+  }
+
+  // The loading stage's bookkeeping; its curve samples are arrays beside these.
+  template <class Loading, class Visit>
+  static void visit_loading(Loading& l, Visit&& visit) {
+    visit("max_steps", l.max_steps);
+    visit("cracks_before", l.cracks_before);
+    visit("start_step", l.start_step);
+    visit("start_time", l.start_time);
+    visit("peak", l.peak);
+    visit("strain_at_peak", l.strain_at_peak);
+    visit("sigma1_at_peak", l.sigma1_at_peak);
+  }
+
   void save_state(CheckpointWriter& w) const {
+    auto save = [&w](const char* name, const auto& v) { w.value(name, v); };
     w.value("stage", static_cast<int>(stage_));
-    w.value("stage_steps", stage_steps_);
-    w.value("height0", height0_);
-    w.value("axial_strain", axial_strain_);
-    w.value("lateral_strain", lateral_strain_);
-    w.value("volumetric_strain", volumetric_strain_);
-    w.value("rows", rows_);
-    w.value("loading_stage", loading_stage_);
-    w.value("last_fabric_step", last_fabric_step_);
+    visit_scalars(*this, w, save);
     w.view("x_reference", x_reference_);
     w.records("fabric_trace", fabric_trace_);
     if (ae_) {
@@ -325,45 +356,19 @@ class LaboratoryTest {
       auto g = w.group("surface");
       surface_->save_checkpoint(w);
     }
-    {
-      auto g = w.group("summary");
-      const auto& s = summary_;
-      w.value("tension_cracks", s.tension_cracks);
-      w.value("shear_cracks", s.shear_cracks);
-      w.value("bonds_intact", s.bonds_intact);
-      w.value("first_crack_strain", s.first_crack_strain);
-      w.value("max_unbalanced_ratio", s.max_unbalanced_ratio);
-      w.value("quasi_static_warnings", s.quasi_static_warnings);
-      w.value("stop_reason", s.stop_reason);
-      w.value("final_axial_strain", s.final_axial_strain);
-      w.value("peak_stress", s.peak_stress);
-    }
     auto g = w.group("loading");
-    const auto& l = loading_;
-    w.value("max_steps", l.max_steps);
-    w.value("cracks_before", l.cracks_before);
-    w.value("start_step", l.start_step);
-    w.value("start_time", l.start_time);
-    w.value("peak", l.peak);
-    w.value("strain_at_peak", l.strain_at_peak);
-    w.value("sigma1_at_peak", l.sigma1_at_peak);
-    w.records("curve", l.curve);
-    w.vector("curve_steps", l.curve_steps);
-    w.vector("curve_times", l.curve_times);
+    visit_loading(loading_, save);
+    w.records("curve", loading_.curve);
+    w.vector("curve_steps", loading_.curve_steps);
+    w.vector("curve_times", loading_.curve_times);
   }
 
   void load_state(CheckpointReader& r) {
+    auto load = [&r](const char* name, auto& v) { r.value_into(name, v); };
     const auto stage = r.integer("stage");
     if (stage < 0 || stage > 2) r.fail("unknown laboratory stage " + std::to_string(stage));
     stage_ = static_cast<Stage>(stage);
-    stage_steps_ = r.integer("stage_steps");
-    height0_ = r.real("height0");
-    axial_strain_ = r.real("axial_strain");
-    lateral_strain_ = r.real("lateral_strain");
-    volumetric_strain_ = r.real("volumetric_strain");
-    rows_ = r.integer("rows");
-    loading_stage_ = r.flag("loading_stage");
-    last_fabric_step_ = r.integer("last_fabric_step");
+    visit_scalars(*this, r, load);
     x_reference_ = r.view<typename Particles<Dim>::Vectors>("x_reference", "x_reference");
     fabric_trace_ = r.records<FabricPoint>("fabric_trace");
     if (ae_) {
@@ -374,31 +379,11 @@ class LaboratoryTest {
       auto g = r.group("surface");
       surface_->load_checkpoint(r);
     }
-    {
-      auto g = r.group("summary");
-      auto& s = summary_;
-      s.tension_cracks = r.integer("tension_cracks");
-      s.shear_cracks = r.integer("shear_cracks");
-      s.bonds_intact = r.integer("bonds_intact");
-      s.first_crack_strain = r.real("first_crack_strain");
-      s.max_unbalanced_ratio = r.real("max_unbalanced_ratio");
-      s.quasi_static_warnings = static_cast<int>(r.integer("quasi_static_warnings"));
-      s.stop_reason = r.text("stop_reason");
-      s.final_axial_strain = r.real("final_axial_strain");
-      s.peak_stress = r.real("peak_stress");
-    }
     auto g = r.group("loading");
-    auto& l = loading_;
-    l.max_steps = r.integer("max_steps");
-    l.cracks_before = r.integer("cracks_before");
-    l.start_step = r.integer("start_step");
-    l.start_time = r.real("start_time");
-    l.peak = r.real("peak");
-    l.strain_at_peak = r.real("strain_at_peak");
-    l.sigma1_at_peak = r.real("sigma1_at_peak");
-    l.curve = r.records<CurvePoint>("curve");
-    l.curve_steps = r.vector<long>("curve_steps");
-    l.curve_times = r.vector<double>("curve_times");
+    visit_loading(loading_, load);
+    loading_.curve = r.records<CurvePoint>("curve");
+    loading_.curve_steps = r.vector<long>("curve_steps");
+    loading_.curve_times = r.vector<double>("curve_times");
   }
 
   // Between two steps of a stage: a checkpoint when one is due, and the stop that SIGINT or

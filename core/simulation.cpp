@@ -514,6 +514,17 @@ double Simulation<Dim>::unbalanced_force_ratio() const {
 
 namespace {
 
+// The terms of the energy balance, named once for save and load.
+template <class Energy, class Visit>
+void visit_energy(Energy& e, Visit&& visit) {
+  visit("slip_and_viscous", e.slip_and_viscous);
+  visit("damping", e.damping);
+  visit("bond_breakage", e.bond_breakage);
+  visit("wall_work", e.wall_work);
+  visit("gravity_work", e.gravity_work);
+  visit("initial", e.initial);
+}
+
 template <int Dim>
 void save_loads(CheckpointWriter& w, const std::vector<WallLoad<Dim>>& loads) {
   std::vector<double> force, normal_force, stiffness, elastic, power;
@@ -561,12 +572,7 @@ void Simulation<Dim>::save_state(CheckpointWriter& w) const {
   w.value("cracks_since_ae", cracks_since_ae_);
   {
     auto g = w.group("energy");
-    w.value("slip_and_viscous", energy_.slip_and_viscous);
-    w.value("damping", energy_.damping);
-    w.value("bond_breakage", energy_.bond_breakage);
-    w.value("wall_work", energy_.wall_work);
-    w.value("gravity_work", energy_.gravity_work);
-    w.value("initial", energy_.initial);
+    visit_energy(energy_, [&w](const char* name, double v) { w.value(name, v); });
   }
   {
     const auto& p = particles_;
@@ -687,12 +693,7 @@ void Simulation<Dim>::load_state(CheckpointReader& r) {
   cracks_since_ae_ = r.flag("cracks_since_ae");
   {
     auto g = r.group("energy");
-    energy_.slip_and_viscous = r.real("slip_and_viscous");
-    energy_.damping = r.real("damping");
-    energy_.bond_breakage = r.real("bond_breakage");
-    energy_.wall_work = r.real("wall_work");
-    energy_.gravity_work = r.real("gravity_work");
-    energy_.initial = r.real("initial");
+    visit_energy(energy_, [&r](const char* name, double& v) { r.value_into(name, v); });
   }
   {
     // Into the existing Views: the driver shares them (particles() hands them out).

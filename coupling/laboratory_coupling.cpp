@@ -213,6 +213,24 @@ void LaboratorySurface<Dim>::finish(const CurveAnalysis& curve, OutputFile& out)
 }
 
 template <int Dim>
+template <class Self, class Visit>
+void LaboratorySurface<Dim>::visit_scalars(Self& self, Visit&& visit) {
+  visit("height0", self.height0_);
+  visit("last_pressure", self.last_pressure_);
+  visit("pressure_sum", self.pressure_sum_);
+  visit("pressure_samples", self.pressure_samples_);
+  visit("frames", self.frames_);
+  auto& s = self.summary_;
+  visit("confined_pressure", s.confined_pressure);
+  visit("loading_pressure_mean", s.loading_pressure_mean);
+  visit("loading_pressure_min", s.loading_pressure_min);
+  visit("loading_pressure_max", s.loading_pressure_max);
+  visit("dic_evaluations", s.dic_evaluations);
+  visit("dic_frames", s.dic_frames);
+  visit("dic_particle_copies", s.dic_particle_copies);
+}
+
+template <int Dim>
 void LaboratorySurface<Dim>::save_checkpoint(CheckpointWriter& w) const {
   if (dic_) {
     auto g = w.group("dic");
@@ -220,20 +238,8 @@ void LaboratorySurface<Dim>::save_checkpoint(CheckpointWriter& w) const {
   }
   w.records("series", series_);
   w.vector("frame_of", frame_of_);
-  w.value("height0", height0_);
-  w.value("last_pressure", last_pressure_);
-  w.value("pressure_sum", pressure_sum_);
-  w.value("pressure_samples", pressure_samples_);
-  w.value("frames", frames_);
+  visit_scalars(*this, [&w](const char* name, const auto& v) { w.value(name, v); });
   w.value("seconds", std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count());
-  const auto& s = summary_;
-  w.value("confined_pressure", s.confined_pressure);
-  w.value("loading_pressure_mean", s.loading_pressure_mean);
-  w.value("loading_pressure_min", s.loading_pressure_min);
-  w.value("loading_pressure_max", s.loading_pressure_max);
-  w.value("dic_evaluations", s.dic_evaluations);
-  w.value("dic_frames", s.dic_frames);
-  w.value("dic_particle_copies", s.dic_particle_copies);
 }
 
 template <int Dim>
@@ -245,22 +251,10 @@ void LaboratorySurface<Dim>::load_checkpoint(CheckpointReader& r) {
   series_ = r.records<DicSample>("series");
   frame_of_ = r.vector<int>("frame_of");
   if (frame_of_.size() != series_.size()) r.fail("the DIC series and its frame list differ in length");
-  height0_ = r.real("height0");
-  last_pressure_ = r.real("last_pressure");
-  pressure_sum_ = r.real("pressure_sum");
-  pressure_samples_ = r.integer("pressure_samples");
-  frames_ = r.integer("frames");
+  visit_scalars(*this, [&r](const char* name, auto& v) { r.value_into(name, v); });
   // The stage's wall-clock time goes on from the checkpoint's.
   start_ = std::chrono::steady_clock::now() -
            std::chrono::duration_cast<std::chrono::steady_clock::duration>(std::chrono::duration<double>(r.real("seconds")));
-  auto& s = summary_;
-  s.confined_pressure = r.real("confined_pressure");
-  s.loading_pressure_mean = r.real("loading_pressure_mean");
-  s.loading_pressure_min = r.real("loading_pressure_min");
-  s.loading_pressure_max = r.real("loading_pressure_max");
-  s.dic_evaluations = r.integer("dic_evaluations");
-  s.dic_frames = r.integer("dic_frames");
-  s.dic_particle_copies = r.integer("dic_particle_copies");
 }
 
 std::string format_membrane_summary(const MembraneRunSummary& s) {

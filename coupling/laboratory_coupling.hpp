@@ -60,6 +60,9 @@ class LaboratorySurface {
 
  private:
   void evaluate_dic(const Particles<Dim>& p, const Simulation<Dim>& sim, OutputFile& out);
+  // The scalars a checkpoint holds, named once for save and load (Self const or not).
+  template <class Self, class Visit>
+  static void visit_scalars(Self& self, Visit&& visit);
 
   const Scene& scene_;
   MembraneRunSummary& summary_;
