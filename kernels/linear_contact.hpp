@@ -53,6 +53,11 @@ KOKKOS_INLINE_FUNCTION ContactForce<Dim> linear_contact_law(const Vec<Dim>& n, d
                                                             double kn, double mass, const ContactLaw& law,
                                                             double dt, Vec<Dim>& shear_force) {
   ContactForce<Dim> out{Vec<Dim>::zero(), 0.0, 0.0, 0.0, false};
+  // Most listed pairs are apart with no spring to let go: they skip the kinematics below.
+  if (gap >= 0.0 && dot(shear_force, shear_force) == 0.0) {
+    shear_force = Vec<Dim>::zero();
+    return out;
+  }
   const double ks = kn / law.stiffness_ratio;
 
   // Keep the shear force in the current tangent plane, with its magnitude.
