@@ -209,6 +209,7 @@ class TargetsReader {
   static bool fraction_closed(double v) { return v > 0 && v <= 1; }
   static bool non_negative(double v) { return v >= 0; }
   static bool above_one(double v) { return v > 1; }
+  static bool difference(double v) { return v >= 0 && v <= 0.3; }
 
   void read_target(CalibrationSpec& spec, const std::string& quantity, const toml::node& node, double tolerance,
                    const std::string& key) {
@@ -356,12 +357,16 @@ class TargetsReader {
       spec.max_minutes = number(*t, "minutes", "budget.minutes", spec.max_minutes, positive, "a number > 0 (minutes)");
     }
     if (const toml::table* t = table(root_, "method", "")) {
-      check_names(*t, "method", {"small_iterations", "full_iterations", "update", "max_step_factor", "jobs", "threads_per_run"});
+      check_names(*t, "method", {"small_iterations", "full_iterations", "update", "max_step_factor", "difference_step",
+                                 "seeds", "jobs", "threads_per_run"});
       spec.small_iterations = integer(*t, "small_iterations", "method.small_iterations", spec.small_iterations, 0);
       spec.full_iterations = integer(*t, "full_iterations", "method.full_iterations", spec.full_iterations, 1);
       const std::string update = string(*t, "update", "method.update", false, {"broyden", "secant"});
       if (!update.empty()) spec.update = update;
       spec.max_step_factor = number(*t, "max_step_factor", "method.max_step_factor", spec.max_step_factor, above_one, "a number > 1");
+      spec.difference_step = number(*t, "difference_step", "method.difference_step", spec.difference_step, difference,
+                                    "a number in [0, 0.3] (a step in ln p; 0: the prior sensitivities)");
+      spec.seeds = integer(*t, "seeds", "method.seeds", spec.seeds, 1);
       spec.jobs = integer(*t, "jobs", "method.jobs", 0, 0);
       spec.threads_per_run = integer(*t, "threads_per_run", "method.threads_per_run", 0, 0);
     }
@@ -472,17 +477,40 @@ void keep_trusted(Matrix& J, const Matrix& prior, const std::vector<int>& target
 
 }  // namespace
 
+namespace {
+
+// Fills errors and within_tolerance of an evaluation from its measurement (cleared when it failed).
+void assess(CalibrationIteration& it, const std::vector<double>& targets, const std::vector<double>& tolerance) {
+  const std::size_t m = targets.size();
+  const bool ok = it.measured.size() == m &&
+                  std::all_of(it.measured.begin(), it.measured.end(), [](double v) { return std::isfinite(v) && v > 0; });
+  it.errors.clear();
+  if (!ok) it.measured.clear();
+  for (std::size_t i = 0; ok && i < m; ++i) it.errors.push_back(it.measured[i] / targets[i] - 1.0);
+  it.within_tolerance = ok && worst_error(it, tolerance) <= 1.0;
+}
+
+Vector log_residual(const std::vector<double>& measured, const std::vector<double>& targets) {
+  Vector r(targets.size());
+  for (std::size_t i = 0; i < targets.size(); ++i) r(i) = std::log(measured[i] / targets[i]);
+  return r;
+}
+
+}  // namespace
+
 SecantState solve_secant(const CalibrationModel& model, const std::vector<double>& start,
                          const std::vector<double>& targets, const SecantOptions& options,
                          const std::function<void(const CalibrationIteration&)>& on_iteration,
                          const std::function<std::string()>& check_budget, SecantState state) {
   const int n = static_cast<int>(start.size()), m = static_cast<int>(targets.size());
   if (static_cast<int>(options.prior.size()) != m * n || static_cast<int>(options.lower.size()) != n ||
-      static_cast<int>(options.upper.size()) != n || static_cast<int>(options.tolerance.size()) != m)
-    throw std::logic_error("solve_secant: sizes of prior, bounds or tolerances do not match");
+      static_cast<int>(options.upper.size()) != n || static_cast<int>(options.tolerance.size()) != m ||
+      (!options.start_measured.empty() && static_cast<int>(options.start_measured.size()) != m))
+    throw std::logic_error("solve_secant: sizes of prior, bounds, tolerances or start measurement do not match");
   const Matrix prior = Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(options.prior.data(), m, n);
+  const bool carried = static_cast<int>(state.sensitivity.size()) == m * n;
   Matrix J = prior;
-  if (static_cast<int>(state.sensitivity.size()) == m * n)
+  if (carried)
     J = Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(state.sensitivity.data(), m, n);
   const std::vector<int> target_of = main_targets(options.prior, m, n);
   Vector lo(n), hi(n), weight(m);
@@ -493,9 +521,22 @@ SecantState solve_secant(const CalibrationModel& model, const std::vector<double
   for (int i = 0; i < m; ++i) weight(i) = 1.0 / options.tolerance[i];
   const double max_step = std::log(options.max_step_factor);
   double trust = max_step;  // the largest change of any ln p in one step (a trust region)
+  auto misfit = [&](const Vector& residual) { return (weight.asDiagonal() * residual).norm(); };
 
   int evaluations = 0;
   double best = INFINITY;
+  bool met = false;  // some evaluation has every target within tolerance
+  auto consider = [&](const CalibrationIteration& it) {
+    const double worst = worst_error(it, options.tolerance);
+    if (worst < best) {
+      best = worst;
+      state.parameters = it.parameters;
+    }
+    if (it.within_tolerance && !met) {
+      met = true;
+      state.parameters = it.parameters;
+    }
+  };
   auto evaluate = [&](const Vector& x, Vector& r) {
     CalibrationIteration it;
     it.index = static_cast<int>(state.history.size()) + 1;
@@ -503,55 +544,68 @@ SecantState solve_secant(const CalibrationModel& model, const std::vector<double
     for (int j = 0; j < n; ++j) it.parameters[j] = std::exp(x(j));
     it.measured = model(it.parameters, it);
     ++evaluations;
-    const bool ok = static_cast<int>(it.measured.size()) == m &&
-                    std::all_of(it.measured.begin(), it.measured.end(), [](double v) { return std::isfinite(v) && v > 0; });
-    if (!ok) it.measured.clear();
-    if (ok) {
-      r.resize(m);
-      it.errors.resize(m);
-      for (int i = 0; i < m; ++i) {
-        it.errors[i] = it.measured[i] / targets[i] - 1.0;
-        r(i) = std::log(it.measured[i] / targets[i]);
-      }
-    }
-    it.within_tolerance = ok && worst_error(it, options.tolerance) <= 1.0;
+    assess(it, targets, options.tolerance);
+    if (!it.measured.empty()) r = log_residual(it.measured, targets);
     state.history.push_back(it);
     if (on_iteration) on_iteration(it);
-    const double worst = worst_error(it, options.tolerance);
-    if (worst < best) {
-      best = worst;
-      state.parameters = it.parameters;
+    consider(it);
+    return !it.measured.empty();
+  };
+  auto stop_for_budget = [&] {
+    if (evaluations >= options.max_evaluations) {
+      state.stop_reason = "most evaluations of this stage reached";
+      return true;
     }
-    return ok;
+    const std::string reason = check_budget ? check_budget() : "";
+    if (!reason.empty()) state.stop_reason = reason;
+    return !reason.empty();
   };
 
   Vector x(n), r(m);
   for (int j = 0; j < n; ++j) x(j) = std::min(hi(j), std::max(lo(j), std::log(start[j])));
   state.converged = false;
-  if (!evaluate(x, r)) {
+  if (!options.start_measured.empty()) {
+    CalibrationIteration given;
+    given.parameters = start;
+    given.measured = options.start_measured;
+    assess(given, targets, options.tolerance);
+    r = log_residual(given.measured, targets);
+    consider(given);
+  } else if (!evaluate(x, r)) {
     state.stop_reason = "the first evaluation failed";
     return state;
   }
   Vector x_best = x, r_best = r;
-  auto misfit = [&](const Vector& residual) { return (weight.asDiagonal() * residual).norm(); };
-  for (;;) {
-    if (state.history.back().within_tolerance) {
+
+  // Measured first sensitivities: one forward difference per parameter (backward at the upper
+  // bound). The Newton steps then start from the best of these points.
+  bool stopped = false;
+  if (options.difference_step > 0 && !carried) {
+    for (int j = 0; j < n && !met; ++j) {
+      if ((stopped = stop_for_budget())) break;
+      Vector xj = x;
+      xj(j) = x(j) + options.difference_step <= hi(j) ? x(j) + options.difference_step : x(j) - options.difference_step;
+      Vector rj;
+      if (!evaluate(xj, rj)) continue;  // the prior column stays
+      J.col(j) = (rj - r) / (xj(j) - x(j));
+      if (misfit(rj) < misfit(r_best)) {
+        x_best = xj;
+        r_best = rj;
+      }
+    }
+    x = x_best;
+    r = r_best;
+  }
+  // A noisy secant may move J only within a factor kTrust of where this stage began.
+  const Matrix anchor = options.difference_step > 0 || carried ? J : prior;
+
+  for (; !stopped;) {
+    if (met) {
       state.converged = true;
-      state.parameters = state.history.back().parameters;
       state.stop_reason = "every target within its tolerance";
       break;
     }
-    if (evaluations >= options.max_evaluations) {
-      state.stop_reason = "most evaluations of this stage reached";
-      break;
-    }
-    if (check_budget) {
-      const std::string reason = check_budget();
-      if (!reason.empty()) {
-        state.stop_reason = reason;
-        break;
-      }
-    }
+    if (stop_for_budget()) break;
     // The step: Newton on the coupled system (least squares, weighted by 1/tolerance), or one
     // secant step per parameter on its main target with the others held.
     Vector step = Vector::Zero(n);
@@ -588,7 +642,7 @@ SecantState solve_secant(const CalibrationModel& model, const std::vector<double
         if (i >= 0 && std::fabs(dx(j)) > kSmallestUpdateStep) J(i, j) = dr(i) / dx(j);
       }
     }
-    keep_trusted(J, prior, target_of);
+    keep_trusted(J, anchor, target_of);
     // Trust region: a step that made the misfit clearly worse than the best point's sends the
     // next step from the best point with half the reach (the secant it gave is kept); a better
     // point widens the reach again.
@@ -608,10 +662,105 @@ SecantState solve_secant(const CalibrationModel& model, const std::vector<double
     x = x_new;
     r = r_new;
   }
+  if (met) state.converged = true;
   state.sensitivity.assign(static_cast<std::size_t>(m) * n, 0.0);
   for (int i = 0; i < m; ++i)
     for (int j = 0; j < n; ++j) state.sensitivity[i * n + j] = J(i, j);
   return state;
+}
+
+SecantState solve_mapped(const CalibrationModel& cheap, const CalibrationModel& full, const std::vector<double>& start,
+                         const std::vector<double>& targets, const SecantOptions& options, int cheap_evaluations,
+                         int full_evaluations, const std::function<void(const CalibrationIteration&)>& on_iteration,
+                         const std::function<std::string()>& check_budget,
+                         const std::function<void(const std::vector<double>& ratio)>& on_mapping) {
+  const std::size_t m = targets.size();
+  SecantState result;
+  double best_full = INFINITY;
+  // One evaluation of the full model, kept in the history; true when it met every target.
+  auto evaluate_full = [&](const std::vector<double>& point, std::vector<double>& measured) {
+    CalibrationIteration it;
+    it.index = static_cast<int>(result.history.size()) + 1;
+    it.parameters = point;
+    it.measured = full(point, it);
+    assess(it, targets, options.tolerance);
+    result.history.push_back(it);
+    if (on_iteration) on_iteration(it);
+    measured = it.measured;
+    const double worst = worst_error(it, options.tolerance);
+    if (worst < best_full) {
+      best_full = worst;
+      result.parameters = point;
+    }
+    return it.within_tolerance;
+  };
+
+  std::vector<double> point = start, full_measured, cheap_measured;
+  int full_done = 0, cheap_done = 0;
+  SecantState cheap_state;  // carries J from one cheap stage to the next
+  for (;;) {
+    ++full_done;
+    if (evaluate_full(point, full_measured)) {
+      result.converged = true;
+      result.stop_reason = "every target within its tolerance";
+      break;
+    }
+    if (full_measured.empty()) {
+      result.stop_reason = "the run on the full model failed";
+      break;
+    }
+    if (full_done >= full_evaluations) {
+      result.stop_reason = "most evaluations of the full model reached";
+      break;
+    }
+    if (cheap_measured.empty()) {  // the cheap model at the same point
+      CalibrationIteration it;
+      it.index = static_cast<int>(result.history.size()) + 1;
+      it.parameters = point;
+      it.measured = cheap(point, it);
+      assess(it, targets, options.tolerance);
+      result.history.push_back(it);
+      if (on_iteration) on_iteration(it);
+      ++cheap_done;
+      if (it.measured.empty()) {
+        result.stop_reason = "the run on the cheap model failed";
+        break;
+      }
+      cheap_measured = it.measured;
+    }
+    std::vector<double> ratio(m), mapped(m);
+    for (std::size_t i = 0; i < m; ++i) {
+      ratio[i] = full_measured[i] / cheap_measured[i];
+      mapped[i] = targets[i] / ratio[i];
+    }
+    if (on_mapping) on_mapping(ratio);
+    const std::string reason = check_budget ? check_budget() : "";
+    if (!reason.empty() || cheap_done >= cheap_evaluations) {
+      result.stop_reason = reason.empty() ? "most evaluations of the cheap model reached" : reason;
+      break;
+    }
+    // The cheap stage aims at half the tolerance: the ratio holds only near where it was measured.
+    SecantOptions stage = options;
+    for (double& t : stage.tolerance) t *= 0.5;
+    stage.start_measured = cheap_measured;
+    stage.max_evaluations = cheap_evaluations - cheap_done;
+    const std::size_t before = result.history.size();
+    const std::vector<double> stage_start = point;
+    cheap_state.history = result.history;
+    cheap_state = solve_secant(cheap, point, mapped, stage, on_iteration, check_budget, cheap_state);
+    cheap_done += static_cast<int>(cheap_state.history.size() - before);
+    result.history = cheap_state.history;
+    result.sensitivity = cheap_state.sensitivity;
+    point = cheap_state.parameters;
+    if (point == stage_start) {
+      result.stop_reason = "the cheap stage found no better point than the last full evaluation";
+      break;
+    }
+    cheap_measured.clear();  // the cheap measurement at the new point, for the next ratio
+    for (std::size_t k = before; k < result.history.size(); ++k)
+      if (result.history[k].parameters == point && !result.history[k].measured.empty()) cheap_measured = result.history[k].measured;
+  }
+  return result;
 }
 
 // ---- Helpers of the DEM calibration ---------------------------------------------------------
@@ -916,7 +1065,8 @@ class Calibration {
     prepare_specimens(base);
     tests_ = tests_for(spec_.targets);
     const int cores = std::max(1u, std::thread::hardware_concurrency());
-    jobs_ = spec_.jobs > 0 ? spec_.jobs : std::min<int>(cores, static_cast<int>(tests_.size()));
+    jobs_ = spec_.jobs > 0 ? spec_.jobs : std::min<int>(cores, static_cast<int>(tests_.size()) * spec_.seeds);
+    base_seed_ = static_cast<long>(base.seed);
     threads_ = spec_.threads_per_run > 0 ? spec_.threads_per_run : std::max(1, cores / jobs_);
     print_header();
     open_log();
@@ -938,30 +1088,25 @@ class Calibration {
     }
     options.broyden = spec_.update == "broyden";
     options.max_step_factor = spec_.max_step_factor;
+    options.difference_step = spec_.difference_step;
     const auto budget = [this] { return budget_left(); };
     const auto show = [this](const CalibrationIteration& it) { record(it); };
+    const auto show_mapping = [this](const std::vector<double>& ratio) { print_mapping(ratio); };
 
+    // With a small specimen: space mapping (the full specimen at the start, the small one driven
+    // to the targets scaled by full / small, then verified on the full one). Without: every step
+    // on the full specimen.
     SecantState state;
-    std::vector<double> point = start;
     if (!small_specimen_.empty() && spec_.small_iterations > 0) {
-      options.max_evaluations = spec_.small_iterations;
-      in_small_stage_ = true;
-      state = solve_secant(model("small", small_specimen_), point, targets, options, show, budget, state);
-      if (std::none_of(state.history.begin(), state.history.end(), [](const auto& it) { return !it.measured.empty(); }))
-        throw RuntimeError("calibrate: the first run on the small specimen failed (see " + runs_dir_ + "/it01_small_*.log)");
-      std::printf("small specimen: %s after %zu evaluations\n", state.stop_reason.c_str(), state.history.size());
-      if (!state.parameters.empty()) point = state.parameters;
-    }
-    options.max_evaluations = spec_.full_iterations;
-    in_small_stage_ = false;
-    const std::size_t before = state.history.size();
-    if (spec_.max_runs - runs_ < static_cast<int>(tests_.size())) {
-      state.converged = false;
-      state.stop_reason = "no runs left in budget.runs for the verification on the full specimen";
+      reserve_verification_ = true;
+      state = solve_mapped(model("small", small_specimen_), model("full", full_specimen_), start, targets, options,
+                           spec_.small_iterations, spec_.full_iterations, show, budget, show_mapping);
     } else {
-      state = solve_secant(model("full", full_specimen_), point, targets, options, show, budget, state);
+      options.max_evaluations = spec_.full_iterations;
+      state = solve_secant(model("full", full_specimen_), start, targets, options, show, budget);
     }
-    const bool verified = state.history.size() > before;
+    const bool verified = std::any_of(state.history.begin(), state.history.end(),
+                                      [](const CalibrationIteration& it) { return it.stage == "full" && !it.measured.empty(); });
 
     CalibrationResult result;
     result.converged = verified && state.converged;
@@ -971,12 +1116,12 @@ class Calibration {
     result.minutes = minutes();
     result.log_file = log_file_;
     result.fragment_file = fragment_file_;
-    const std::vector<double> final_point = verified && !state.parameters.empty() ? state.parameters : point;
+    const std::vector<double> final_point = state.parameters.empty() ? start : state.parameters;
     for (const auto& [key, value] : scene_values(final_point)) {
       result.keys.push_back(key);
       result.values.push_back(value);
     }
-    write_fragment(result, verified ? best_full(state, before) : nullptr);
+    write_fragment(result, verified ? best_full(state) : nullptr);
     std::printf("%s: %s; %d runs, %.1f minutes\n", result.converged ? "calibrated" : "not calibrated",
                 result.stop_reason.c_str(), result.runs, result.minutes);
     std::printf("fragment: %s (fjdem run %s --set-file %s)\nlog: %s\n", fragment_file_.c_str(), scene_path_.c_str(),
@@ -1023,9 +1168,11 @@ class Calibration {
   }
 
   std::string budget_left() const {
-    // The small stage keeps one iteration's runs for the verification on the full specimen.
-    const int reserve = in_small_stage_ ? static_cast<int>(tests_.size()) : 0;
-    if (runs_ + reserve + static_cast<int>(tests_.size()) > spec_.max_runs) return "budget.runs spent";
+    // The budget checks of space mapping are all before small runs: each keeps one iteration's
+    // runs for the verification on the full specimen that follows the small stage.
+    const int per_evaluation = static_cast<int>(tests_.size()) * spec_.seeds;
+    const int reserve = reserve_verification_ ? per_evaluation : 0;
+    if (runs_ + reserve + per_evaluation > spec_.max_runs) return "budget.runs spent";
     if (minutes() >= spec_.max_minutes) return "budget.minutes spent";
     return "";
   }
@@ -1133,20 +1280,26 @@ class Calibration {
     return [this, stage, specimen](const std::vector<double>& point, CalibrationIteration& it) {
       const auto t0 = std::chrono::steady_clock::now();
       it.stage = stage;
-      std::vector<Job> jobs;
+      std::vector<Job> jobs;  // test k, seed s at k * seeds + s
+      const int seeds = spec_.seeds;
       for (const auto& test : tests_) {
-        Job j;
-        char stem[256];
-        std::snprintf(stem, sizeof stem, "%s/it%02d_%s_%s", runs_dir_.c_str(), it.index, stage.c_str(), test.name.c_str());
-        j.args = {"run", scene_path_, "--output", std::string(stem) + ".h5", "--quiet"};
-        std::vector<std::string> overrides = spec_.scene_overrides;
-        for (const auto& [key, value] : scene_values(point)) overrides.push_back(key + "=" + real_text(value));
-        overrides.push_back("specimen.load_from=\"" + specimen + "\"");
-        overrides.insert(overrides.end(), test.overrides.begin(), test.overrides.end());
-        for (const auto& o : overrides) j.args.insert(j.args.end(), {"--set", o});
-        j.log = std::string(stem) + ".log";
-        j.threads = threads_;
-        jobs.push_back(j);
+        for (int s = 0; s < seeds; ++s) {
+          Job j;
+          char stem[256];
+          std::snprintf(stem, sizeof stem, "%s/it%02d_%s_%s", runs_dir_.c_str(), it.index, stage.c_str(), test.name.c_str());
+          std::string name = stem;
+          if (seeds > 1) name += "_seed" + std::to_string(base_seed_ + s);
+          j.args = {"run", scene_path_, "--output", name + ".h5", "--quiet"};
+          std::vector<std::string> overrides = spec_.scene_overrides;
+          for (const auto& [key, value] : scene_values(point)) overrides.push_back(key + "=" + real_text(value));
+          overrides.push_back("specimen.load_from=\"" + specimen + "\"");
+          if (seeds > 1) overrides.push_back("seed=" + std::to_string(base_seed_ + s));  // a new draw of the bonds
+          overrides.insert(overrides.end(), test.overrides.begin(), test.overrides.end());
+          for (const auto& o : overrides) j.args.insert(j.args.end(), {"--set", o});
+          j.log = name + ".log";
+          j.threads = threads_;
+          jobs.push_back(j);
+        }
       }
       run_jobs(jobs, executable_, jobs_, [&](int running, int) {
         status("iteration " + std::to_string(it.index) + " (" + stage + ")", running);
@@ -1155,22 +1308,43 @@ class Calibration {
       runs_ += static_cast<int>(jobs.size());
       it.runs = static_cast<int>(jobs.size());
       it.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      // Each target: the mean over the seeds, and their relative standard deviation.
       std::vector<double> measured;
+      it.spread.clear();
       for (const auto& target : spec_.targets) {
         const std::string test = test_of(target);
         for (std::size_t k = 0; k < tests_.size(); ++k) {
           if (tests_[k].name != test) continue;
-          const double v = jobs[k].exit_code == 0 ? measured_value(target, jobs[k].text) : NAN;
-          if (!(v > 0)) {
-            std::fprintf(stderr, "calibrate: %s gave no %s (exit code %d), see %s\n", test.c_str(), target.label().c_str(),
-                         jobs[k].exit_code, jobs[k].log.c_str());
-            return std::vector<double>{};
+          double sum = 0, sum2 = 0;
+          for (int s = 0; s < seeds; ++s) {
+            const Job& job = jobs[k * seeds + s];
+            const double v = job.exit_code == 0 ? measured_value(target, job.text) : NAN;
+            if (!(v > 0)) {
+              std::fprintf(stderr, "calibrate: %s gave no %s (exit code %d), see %s\n", test.c_str(), target.label().c_str(),
+                           job.exit_code, job.log.c_str());
+              return std::vector<double>{};
+            }
+            sum += v;
+            sum2 += v * v;
           }
-          measured.push_back(v);
+          const double mean = sum / seeds;
+          measured.push_back(mean);
+          it.spread.push_back(seeds > 1 ? std::sqrt(std::max(0.0, sum2 / seeds - mean * mean) * seeds / (seeds - 1)) / mean : 0.0);
         }
       }
       return measured;
     };
+  }
+
+  // The small-to-full factors of the space mapping, and the targets the small stage now aims at.
+  void print_mapping(const std::vector<double>& ratio) const {
+    std::printf("  full / small:");
+    for (std::size_t i = 0; i < ratio.size(); ++i) std::printf(" %s %.3f", spec_.targets[i].label().c_str(), ratio[i]);
+    std::printf("; small targets:");
+    for (std::size_t i = 0; i < ratio.size(); ++i)
+      std::printf(" %.4g", spec_.targets[i].value / ratio[i] * target_column(spec_.targets[i]).scale);
+    std::printf(" (within half the tolerance)\n");
+    std::fflush(stdout);
   }
 
   void status(const std::string& what, int running) const {
@@ -1192,11 +1366,16 @@ class Calibration {
     if (!small_specimen_.empty()) std::printf(", small specimen %s (%zu particles)", small_specimen_.c_str(), small_particles_);
     std::printf("\n  tests per iteration: ");
     for (const auto& t : tests_) std::printf("%s ", t.name.c_str());
+    if (spec_.seeds > 1) std::printf("x %d draws of the bonds (seed %ld..%ld), averaged ", spec_.seeds, base_seed_, base_seed_ + spec_.seeds - 1);
     std::printf("(%d at a time, %d thread(s) each)\n", jobs_, threads_);
     if (spec_.gap_formula)
       std::printf("  g0 = eps0 L / ((n - 1)(1 - phi_B)), eps0 %g, L %g m, n %.1f\n", spec_.compaction_strain, axis_length_,
                   particles_along_axis_);
     if (spec_.cohesion_ratio > 0) std::printf("  c = %g sigma_t\n", spec_.cohesion_ratio);
+    if (spec_.difference_step > 0)
+      std::printf("  first sensitivities measured by differences of %g in ln p\n", spec_.difference_step);
+    if (!small_specimen_.empty() && spec_.small_iterations > 0)
+      std::printf("  space mapping: full specimen at the start, small steps toward targets x small / full\n");
     std::string line = "  it  stage ";
     char cell[64];
     for (const auto& p : spec_.free) {
@@ -1219,6 +1398,8 @@ class Calibration {
     for (const auto& [key, value] : scene_values(std::vector<double>(spec_.free.size(), 0.5))) log << "," << key;
     for (const auto& t : spec_.targets) log << "," << t.label();
     for (const auto& t : spec_.targets) log << "," << t.label() << "_error";
+    if (spec_.seeds > 1)
+      for (const auto& t : spec_.targets) log << "," << t.label() << "_seed_spread";
     log << ",within_tolerance,seconds,runs\n";
   }
 
@@ -1251,13 +1432,15 @@ class Calibration {
     for (const auto& [key, value] : scene_values(it.parameters)) log << "," << real_text(value);
     for (std::size_t i = 0; i < spec_.targets.size(); ++i) log << "," << (it.measured.empty() ? "nan" : real_text(it.measured[i]));
     for (std::size_t i = 0; i < spec_.targets.size(); ++i) log << "," << (it.measured.empty() ? "nan" : real_text(it.errors[i]));
+    for (std::size_t i = 0; spec_.seeds > 1 && i < spec_.targets.size(); ++i)
+      log << "," << (i < it.spread.size() ? real_text(it.spread[i]) : "nan");
     log << "," << (it.within_tolerance ? "true" : "false") << "," << real_text(std::round(it.seconds * 10) / 10) << ","
         << it.runs << "\n";
   }
 
-  static const CalibrationIteration* best_full(const SecantState& state, std::size_t first) {
-    for (std::size_t k = first; k < state.history.size(); ++k)
-      if (state.history[k].parameters == state.parameters && !state.history[k].measured.empty()) return &state.history[k];
+  static const CalibrationIteration* best_full(const SecantState& state) {
+    for (const auto& it : state.history)
+      if (it.stage == "full" && it.parameters == state.parameters && !it.measured.empty()) return &it;
     return nullptr;
   }
 
@@ -1298,8 +1481,9 @@ class Calibration {
   std::size_t full_particles_ = 0, small_particles_ = 0;
   double axis_length_ = 0, particles_along_axis_ = 0;
   int dimension_ = 2, jobs_ = 1, threads_ = 1, runs_ = 0;
+  long base_seed_ = 1;
   bool terminal_ = false;
-  bool in_small_stage_ = false;
+  bool reserve_verification_ = false;
   std::vector<LabTest> tests_;
 };
 

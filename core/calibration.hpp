@@ -53,8 +53,10 @@ struct CalibrationSpec {
   // Budget and method.
   int max_runs = 40;              // laboratory runs in all (each test of each iteration counts)
   double max_minutes = 600;       // wall clock
-  int small_iterations = 10;      // most evaluations on the small specimen
-  int full_iterations = 3;        // most evaluations on the full specimen (the first verifies)
+  int small_iterations = 10;      // most evaluations on the small specimen, in all
+  int full_iterations = 3;        // most evaluations on the full specimen, the start included
+  double difference_step = 0;     // > 0: sensitivities measured by differences of this size in ln p
+  int seeds = 1;                  // each evaluation: the mean over this many draws of the bonds (seed, seed + 1, ...)
   std::string update = "broyden"; // broyden | secant
   double max_step_factor = 2.0;   // a parameter changes by at most this factor per step
   int jobs = 0;                   // runs at once; 0 = as many as the tests of one iteration, up to the cores
@@ -81,6 +83,7 @@ struct CalibrationIteration {
   std::vector<double> parameters;  // free parameters, in order
   std::vector<double> measured;    // one per target; empty when the evaluation failed
   std::vector<double> errors;      // measured / target - 1
+  std::vector<double> spread;      // relative standard deviation over the seeds (DEM model, seeds > 1)
   bool within_tolerance = false;
   double seconds = 0;
   int runs = 0;                    // laboratory runs it took
@@ -95,6 +98,11 @@ struct SecantOptions {
   int max_evaluations = 10;
   bool broyden = true;               // false: secant on each parameter's main target only
   double max_step_factor = 2.0;
+  // > 0: the first sensitivities are measured at the start by forward differences of this size
+  // in ln p (one evaluation per parameter) instead of taken from the prior.
+  double difference_step = 0;
+  // When given, the measurement at the start, taken elsewhere: the start is not evaluated again.
+  std::vector<double> start_measured;
 };
 
 // The model: parameters -> measured targets (empty: the evaluation failed; the solver then
@@ -123,6 +131,18 @@ SecantState solve_secant(const CalibrationModel& model, const std::vector<double
                          const std::vector<double>& targets, const SecantOptions& options,
                          const std::function<void(const CalibrationIteration&)>& on_iteration = {},
                          const std::function<std::string()>& check_budget = {}, SecantState state = {});
+
+// Space mapping between a cheap model and the one that counts (a small and a full specimen): the
+// full model is evaluated at the start, the cheap one there too, and the ratio full / cheap of
+// each target scales the targets the cheap model is driven to (solve_secant, at half the
+// tolerance). Its best point is then evaluated on the full model; while a target misses there,
+// the ratio is measured again at that point and the cheap stage goes on, carrying J.
+// `cheap_evaluations` and `full_evaluations` bound the evaluations of each model in all.
+SecantState solve_mapped(const CalibrationModel& cheap, const CalibrationModel& full, const std::vector<double>& start,
+                         const std::vector<double>& targets, const SecantOptions& options, int cheap_evaluations,
+                         int full_evaluations, const std::function<void(const CalibrationIteration&)>& on_iteration = {},
+                         const std::function<std::string()>& check_budget = {},
+                         const std::function<void(const std::vector<double>& ratio)>& on_mapping = {});
 
 // The main target of each parameter (-1: none): distinct targets, as many pairs as the nonzero
 // prior sensitivities allow, and among those the largest product of |sensitivity|.

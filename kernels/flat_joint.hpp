@@ -40,10 +40,31 @@ struct FlatJointLaw {
 enum CrackType : int { kTensionCrack = 1, kShearCrack = 2 };
 enum ElementState : int { kUnbonded = 0, kBonded = 1 };
 
+// The trigonometry of the 3D element layout depends only on the sector count, so a kernel
+// computes it once per launch instead of three sin/cos per element and step. The values are the
+// ones element_geometry computed inline before, so results do not change.
+constexpr int kMaxSectors = 64;  // scenes allow 32; the layout test refines to 64
+struct SectorTable {
+  double cos_mid[kMaxSectors] = {}, sin_mid[kMaxSectors] = {};  // of sector s's mid angle (s + 0.5) alpha
+  double half_alpha = 0.0, sin_half_alpha = 0.0;
+};
+
+KOKKOS_INLINE_FUNCTION SectorTable sector_table(const FlatJointLaw& law) {
+  SectorTable t;
+  const double alpha = 2.0 * kPi / law.sectors;
+  t.half_alpha = 0.5 * alpha;
+  t.sin_half_alpha = compat::sin(0.5 * alpha);
+  for (int s = 0; s < law.sectors && s < kMaxSectors; ++s) {
+    t.cos_mid[s] = compat::cos((s + 0.5) * alpha);
+    t.sin_mid[s] = compat::sin((s + 0.5) * alpha);
+  }
+  return t;
+}
+
 // Area and centroid offset (in the joint frame: 2D along t, 3D along t1, t2) of element e.
 template <int Dim>
-KOKKOS_INLINE_FUNCTION void element_geometry(const FlatJointLaw& law, int e, double rbar, double& area,
-                                             double offset[2]) {
+KOKKOS_INLINE_FUNCTION void element_geometry(const FlatJointLaw& law, const SectorTable& table, int e, double rbar,
+                                             double& area, double offset[2]) {
   if constexpr (Dim == 2) {
     const double width = 2.0 * rbar / law.elements;
     area = width;  // unit thickness
@@ -52,15 +73,18 @@ KOKKOS_INLINE_FUNCTION void element_geometry(const FlatJointLaw& law, int e, dou
   } else {
     const int ring = e / law.sectors, sector = e % law.sectors;
     const double r_in = rbar * ring / law.rings, r_out = rbar * (ring + 1) / law.rings;
-    const double alpha = 2.0 * kPi / law.sectors;
-    area = 0.5 * alpha * (r_out * r_out - r_in * r_in);
+    area = table.half_alpha * (r_out * r_out - r_in * r_in);
     // Centroid of an annular sector.
     const double radius = 2.0 / 3.0 * (r_out * r_out * r_out - r_in * r_in * r_in) / (r_out * r_out - r_in * r_in) *
-                          compat::sin(0.5 * alpha) / (0.5 * alpha);
-    const double angle = (sector + 0.5) * alpha;
-    offset[0] = radius * compat::cos(angle);
-    offset[1] = radius * compat::sin(angle);
+                          table.sin_half_alpha / table.half_alpha;
+    offset[0] = radius * table.cos_mid[sector];
+    offset[1] = radius * table.sin_mid[sector];
   }
+}
+
+template <int Dim>
+KOKKOS_INLINE_FUNCTION void element_geometry(const FlatJointLaw& law, int e, double rbar, double& area, double offset[2]) {
+  element_geometry<Dim>(law, Dim == 3 ? sector_table(law) : SectorTable{}, e, rbar, area, offset);
 }
 
 // Per-contact flat-joint state, indexed contact x element (remapped with the contact store).
@@ -152,8 +176,9 @@ struct JointStep {
 // Advances one flat joint by one step. Element arrays are accessed through `elem`, which offers
 // state(e), gap(e), normal(e), shear(e, k) and on_crack(e, type, position).
 template <int Dim, class Elements>
-KOKKOS_INLINE_FUNCTION JointStep<Dim> flat_joint_step(const FlatJointLaw& law, const Vec<Dim>& xa, const Spin<Dim>& wa,
-                                                      double ra, const Vec<Dim>& xb, const Spin<Dim>& wb, double rb,
+KOKKOS_INLINE_FUNCTION JointStep<Dim> flat_joint_step(const FlatJointLaw& law, const SectorTable& table,
+                                                      const Vec<Dim>& xa, const Spin<Dim>& wa, double ra,
+                                                      const Vec<Dim>& xb, const Spin<Dim>& wb, double rb,
                                                       const PairGeometry<Dim>& g, double dt, Vec<Dim>& t1,
                                                       const Elements& elem) {
   JointStep<Dim> out;
@@ -169,7 +194,7 @@ KOKKOS_INLINE_FUNCTION JointStep<Dim> flat_joint_step(const FlatJointLaw& law, c
     for (int e = 0; e < count; ++e) {
       // The energy its springs held the step before is released: by the bond, or lost as slip.
       double area, off[2];
-      element_geometry<Dim>(law, e, rbar, area, off);
+      element_geometry<Dim>(law, table, e, rbar, area, off);
       const double fn = elem.normal(e), fs0 = elem.shear(e, 0), fs1 = Dim == 3 ? elem.shear(e, 1) : 0.0;
       const double held = 0.5 * fn * fn / (kn * area) + 0.5 * (fs0 * fs0 + fs1 * fs1) / (ks * area);
       if (elem.state(e) == kBonded) {
@@ -201,7 +226,7 @@ KOKKOS_INLINE_FUNCTION JointStep<Dim> flat_joint_step(const FlatJointLaw& law, c
   bool all_open = true, all_unbonded = true;
   for (int e = 0; e < count; ++e) {
     double area, off[2];
-    element_geometry<Dim>(law, e, rbar, area, off);
+    element_geometry<Dim>(law, table, e, rbar, area, off);
     const Vec<Dim> re = off[0] * t1 + off[1] * t2;
     const double dn = dot(du + cross(dtheta, re), n);
     Vec<Dim> ds = du_shear;
@@ -276,6 +301,14 @@ KOKKOS_INLINE_FUNCTION JointStep<Dim> flat_joint_step(const FlatJointLaw& law, c
   return out;
 }
 
+// The same for one joint on the host (tests): the sector table made on the spot.
+template <int Dim, class Elements>
+JointStep<Dim> flat_joint_step(const FlatJointLaw& law, const Vec<Dim>& xa, const Spin<Dim>& wa, double ra,
+                               const Vec<Dim>& xb, const Spin<Dim>& wb, double rb, const PairGeometry<Dim>& g,
+                               double dt, Vec<Dim>& t1, const Elements& elem) {
+  return flat_joint_step<Dim>(law, Dim == 3 ? sector_table(law) : SectorTable{}, xa, wa, ra, xb, wb, rb, g, dt, t1, elem);
+}
+
 }  // namespace fjdem
 
 namespace fjdem {
@@ -315,6 +348,7 @@ DissipationSums compute_contacts_with_joints(const Particles<Dim>& p, const Cont
   auto first = s.first; auto second = s.second; auto shear = s.shear_force;
   auto force = s.force_on_second; auto m_first = s.moment_on_first; auto m_second = s.moment_on_second;
   auto energy = s.elastic_energy; auto magnitude = s.force_magnitude; auto touching = s.touching;
+  const SectorTable table = Dim == 3 ? sector_table(fj) : SectorTable{};
   DissipationSums total;
   Kokkos::parallel_reduce("flat_joint_contacts", s.count, KOKKOS_LAMBDA(int c, DissipationSums& lost) {
     const int a = first(c), b = second(c);
@@ -327,7 +361,7 @@ DissipationSums compute_contacts_with_joints(const Particles<Dim>& p, const Cont
       Vec<Dim> t1 = Vec<Dim>::zero();
       if constexpr (Dim == 3) t1 = Vec<3>{{joints.frame(c, 0), joints.frame(c, 1), joints.frame(c, 2)}};
       const ElementAccess<Dim> elem{joints, cracks, c, a, b, step, time};
-      const auto out = flat_joint_step<Dim>(fj, xa, wa, radius(a), xb, wb, radius(b), g, dt, t1, elem);
+      const auto out = flat_joint_step<Dim>(fj, table, xa, wa, radius(a), xb, wb, radius(b), g, dt, t1, elem);
       if constexpr (Dim == 3)
         for (int k = 0; k < 3; ++k) joints.frame(c, k) = t1[k];
       f_b = out.force_on_b;

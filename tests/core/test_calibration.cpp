@@ -149,6 +149,79 @@ TEST_CASE("secant steps, each parameter on its main target with the others held,
   check_known_answer(state);
 }
 
+// The same specimen near the percolation of its bonds, where the DEM lives at phi_B ~ 0.35: E,
+// E0 and the UCS move with phi_B some 10 times more steeply than the scaling-law prior says.
+std::vector<double> steep_specimen(const std::vector<double>& p) {
+  const double e_star = p[0], phi = p[1], sigma_t = p[2];
+  const double modulus = 0.6 * e_star * std::pow(phi / 0.35, 10.0);
+  const double initial_modulus = 0.35 * modulus * std::pow(phi / 0.35, 8.0);
+  const double ucs = 0.06 * sigma_t * std::pow(phi / 0.35, 17.0);
+  return {modulus, initial_modulus, ucs};
+}
+
+TEST_CASE("sensitivities measured by differences at the start reach a model ten times steeper than the prior",
+          "[calibration]") {
+  const std::vector<double> answer = {7.0e9, 0.345, 150e6}, start = {6.0e9, 0.35, 140e6};
+  SecantOptions options = synthetic_options();
+  options.upper[2] = 1e9;
+  options.tolerance = {1e-3, 1e-3, 1e-3};
+  options.difference_step = 0.02;
+  int evaluations = 0;
+  const CalibrationModel model = [&](const std::vector<double>& p, CalibrationIteration& it) {
+    ++evaluations;
+    it.stage = "steep";
+    return steep_specimen(p);
+  };
+  const auto state = solve_secant(model, start, steep_specimen(answer), options);
+  REQUIRE(state.converged);
+  // 1e-3 on the targets pins phi_B (slope 8 on E0 / E) to about 1e-4 and E*, sigma_t to ~2e-3.
+  for (std::size_t j = 0; j < answer.size(); ++j) CHECK(state.parameters[j] == Approx(answer[j]).epsilon(5e-3));
+  // 1 start + 3 differences + a few Newton steps on an almost log-linear model.
+  CHECK(evaluations <= 10);
+  // The measured sensitivities are the model's exponents, not the prior's.
+  CHECK(state.sensitivity[0 * 3 + 1] == Approx(10.0).epsilon(0.05));
+  CHECK(state.sensitivity[2 * 3 + 1] == Approx(17.0).epsilon(0.05));
+}
+
+TEST_CASE("space mapping drives a cheap model to the targets scaled by full / cheap and verifies on the full one",
+          "[calibration]") {
+  // The full specimen differs from the small one by factors that drift with phi_B, so that one
+  // ratio at the start is not enough: the mapping must be measured again.
+  const auto full = [](const std::vector<double>& p) {
+    auto v = synthetic_specimen(p);
+    const double drift = std::pow(p[1] / 0.42, 0.3);
+    v[0] *= 1.21 * drift;
+    v[1] *= 1.56 * drift;
+    v[2] *= 1.26;
+    return v;
+  };
+  SecantOptions options = synthetic_options();
+  options.tolerance = {1e-3, 1e-3, 1e-3};
+  int cheap_runs = 0, full_runs = 0, mappings = 0;
+  const CalibrationModel cheap_model = [&](const std::vector<double>& p, CalibrationIteration& it) {
+    ++cheap_runs;
+    it.stage = "small";
+    return synthetic_specimen(p);
+  };
+  const CalibrationModel full_model = [&](const std::vector<double>& p, CalibrationIteration& it) {
+    ++full_runs;
+    it.stage = "full";
+    return full(p);
+  };
+  const auto targets = full(kTrue);
+  const auto state = solve_mapped(cheap_model, full_model, kStart, targets, options, 60, 6, {}, {},
+                                  [&](const std::vector<double>&) { ++mappings; });
+  REQUIRE(state.converged);
+  CHECK(state.history.back().stage == "full");
+  const auto reached = full(state.parameters);
+  for (std::size_t i = 0; i < targets.size(); ++i) CHECK(reached[i] == Approx(targets[i]).epsilon(1e-3));
+  // The drift needs more than one mapping, and each full evaluation but the last is followed by one.
+  CHECK(full_runs >= 2);
+  CHECK(full_runs <= 4);
+  CHECK(mappings == full_runs - 1);
+  CHECK(state.history.size() == static_cast<std::size_t>(cheap_runs + full_runs));
+}
+
 TEST_CASE("each parameter is paired with its main target: E* with E, phi_B with E0, sigma_t with the UCS",
           "[calibration]") {
   // phi_B moves the UCS most (2.8), but the pairing that pairs every parameter puts it on E0.
@@ -206,6 +279,8 @@ TEST_CASE("bad targets name the key, the value and what is allowed", "[calibrati
         {"free[1].key", "flat_joint.bonded", "one of", "flat_joint.bonded_fraction"});
   check(with("cohesion_ratio = 2.0", "cohesion_ratio = 0"), {"ties.cohesion_ratio", "> 0"});
   check(with("runs = 12", "runs = 0"), {"budget.runs", "0"});
+  check(with("minutes = 90", "minutes = 90\n[method]\nseeds = 0"), {"method.seeds", "0", "integer in [1,"});
+  check(with("minutes = 90", "minutes = 90\n[method]\ndifference_step = 0.5"), {"method.difference_step", "0.5", "[0, 0.3]"});
   check(with("peak = [{ confining_stress = 3e6, value = 18e6 }]", "peak = [{ confining_stress = 3e6, value = 2e6 }]"),
         {"value", "confining stress"});
   check(with("initial_modulus = { value = 342e6, tolerance = 0.08 }", "modulus_ratio = 0.35\ninitial_modulus = 3e8"),
