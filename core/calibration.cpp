@@ -1059,6 +1059,7 @@ class Calibration {
   CalibrationResult run() {
     const Scene base = load_scene(scene_path_, spec_.scene_overrides);
     dimension_ = base.dimension;
+    element_bonding_ = base.flat_joint.bonding == "element";
     check_parameters(base);
     if (options_.check_only) return print_plan(base);
     fs::create_directories(runs_dir_);
@@ -1270,8 +1271,11 @@ class Calibration {
     }
     if (spec_.gap_formula) {
       if (std::isnan(bonded)) bonded = base_value("flat_joint.bonded_fraction");
+      // Bonded per element, every joint of a chain carries load and closes its gapped elements
+      // by g0: the (1 - phi_B) of the formula, the share of gapped joints, is then 1.
       values.emplace_back("flat_joint.gap", rounded(gap_from_compaction_strain(spec_.compaction_strain, axis_length_,
-                                                                                particles_along_axis_, bonded)));
+                                                                                particles_along_axis_,
+                                                                                element_bonding_ ? 0.0 : bonded)));
     }
     return values;
   }
@@ -1369,7 +1373,8 @@ class Calibration {
     if (spec_.seeds > 1) std::printf("x %d draws of the bonds (seed %ld..%ld), averaged ", spec_.seeds, base_seed_, base_seed_ + spec_.seeds - 1);
     std::printf("(%d at a time, %d thread(s) each)\n", jobs_, threads_);
     if (spec_.gap_formula)
-      std::printf("  g0 = eps0 L / ((n - 1)(1 - phi_B)), eps0 %g, L %g m, n %.1f\n", spec_.compaction_strain, axis_length_,
+      std::printf("  g0 = eps0 L / ((n - 1)%s), eps0 %g, L %g m, n %.1f\n", element_bonding_ ? "" : "(1 - phi_B)",
+                  spec_.compaction_strain, axis_length_,
                   particles_along_axis_);
     if (spec_.cohesion_ratio > 0) std::printf("  c = %g sigma_t\n", spec_.cohesion_ratio);
     if (spec_.difference_step > 0)
@@ -1484,6 +1489,7 @@ class Calibration {
   long base_seed_ = 1;
   bool terminal_ = false;
   bool reserve_verification_ = false;
+  bool element_bonding_ = false;  // base scene: flat_joint.bonding = "element"
   std::vector<LabTest> tests_;
 };
 

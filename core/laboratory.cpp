@@ -191,6 +191,7 @@ class LaboratoryTest {
       how.bonded_fraction = fj.bonded_fraction;
       how.initial_gap = fj.gap;
       how.slit = fj.unbonded == "slit";
+      how.per_element = fj.bonding == "element";
       how.seed = scene.seed;
       const JointCounts counts = sim_.install_flat_joints(how);
       summary_.joints = counts.joints;

@@ -97,6 +97,7 @@ const Key kKeys[] = {
     {FJDEM_KEY(flat_joint.bonded_fraction), closed(0, 1)},
     {FJDEM_KEY(flat_joint.gap), at_least(0), "m"},
     {FJDEM_KEY(flat_joint.unbonded), {}, "", "gapped|slit"},
+    {FJDEM_KEY(flat_joint.bonding), {}, "", "joint|element"},
     {FJDEM_KEY(flat_joint.installation_gap), open(0, 1)},
     {FJDEM_KEY(flat_joint.twist)},
 

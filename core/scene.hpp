@@ -45,6 +45,9 @@ struct FlatJointParams {
   double bonded_fraction = 1.0;   // phi_B
   double gap = 0.0;               // m, g0 of the elements of unbonded joints
   std::string unbonded = "gapped";  // gapped | slit
+  // joint: each joint is bonded with probability phi_B (spec); element: each element of every
+  // joint is, so that no joint is wholly unbonded and the bonded network cannot fall apart
+  std::string bonding = "joint";
   double installation_gap = 0.8;  // gi, as a fraction of the smallest particle radius
   bool twist = false;             // resist twist (3D)
 };

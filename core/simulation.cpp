@@ -149,8 +149,11 @@ JointCounts Simulation<Dim>::install_flat_joints(const JointInstallation& how) {
     const double gap = norm(load<Dim>(x, b) - load<Dim>(x, a)) - radius(a) - radius(b);
     if (gap >= how.installation_gap) return;
     j.is_joint(c) = 1;
-    const bool bonded = pair_uniform(how.seed, a, b) < how.bonded_fraction;
+    const bool joint_bonded = pair_uniform(how.seed, a, b) < how.bonded_fraction;
     for (int e = 0; e < elements; ++e) {
+      // Each element its own fixed draw: raising phi_B only adds bonds, as per joint.
+      const bool bonded = how.per_element ? pair_uniform(how.seed + 0x9e3779b97f4a7c15ULL * (e + 1), a, b) < how.bonded_fraction
+                                          : joint_bonded;
       j.state(c, e) = bonded ? kBonded : kUnbonded;
       // Notional surfaces made parallel: no force at installation (gapped elements open by g0).
       j.gap(c, e) = bonded || how.slit ? 0.0 : how.initial_gap;

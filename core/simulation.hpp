@@ -83,6 +83,7 @@ struct JointInstallation {
   double bonded_fraction = 1;   // phi_B, probability that a joint is bonded
   double initial_gap = 0;       // m, g0 of the elements of unbonded joints
   bool slit = false;            // unbonded joints slit (gap 0) instead of gapped
+  bool per_element = false;     // phi_B is the probability of each element, not of each joint
   std::uint64_t seed = 1;
 };
 

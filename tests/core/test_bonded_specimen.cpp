@@ -100,3 +100,25 @@ TEST_CASE("a Mohr-Coulomb fit recovers cohesion and friction angle from exact pe
   CHECK(fit.friction_angle == Approx(30.0).epsilon(1e-12));
   CHECK(fit.r_squared == Approx(1.0).epsilon(1e-12));
 }
+
+TEST_CASE("bonds drawn per joint bond phi_B of the joints; drawn per element, phi_B of every joint's elements",
+          "[flat-joint][2d]") {
+  auto installed = [](const std::string& bonding) {
+    Scene scene = load_scene(std::string(FJDEM_SOURCE_DIR) + "/scenes/tests/small_bonded_2d.toml",
+                             {"flat_joint.bonded_fraction=0.3", "flat_joint.bonding=\"" + bonding + "\"",
+                              "loading.max_axial_strain=1e-5"});
+    scene.output.file = fjdem::testing::scratch("bonding_" + bonding + ".h5").string();
+    RunOptions options;
+    options.quiet = true;
+    return run_scene(scene, options);
+  };
+  const RunSummary joint = installed("joint"), element = installed("element");
+  // Per joint: all of a joint's 8 elements or none.
+  REQUIRE(joint.bonded_joints > 50);
+  CHECK(joint.bonds_installed == 8L * joint.bonded_joints);
+  // Per element: a joint keeps some bond unless all 8 draws miss (0.7^8 = 5.8 %), and a joint with
+  // a bond holds 8 phi_B / (1 - 0.7^8) = 2.55 of them on average (binomial, 1.3 per joint).
+  const double per_joint = static_cast<double>(element.bonds_installed) / element.bonded_joints;
+  CHECK(per_joint == Approx(8 * 0.3 / (1 - std::pow(0.7, 8))).margin(4 * 1.3 / std::sqrt(element.bonded_joints)));
+  CHECK(element.bonded_joints > 2.5 * joint.bonded_joints);
+}
