@@ -75,6 +75,8 @@ int main(int argc, char** argv) {
   calibrate->add_flag("--quiet,-q", quiet, "no progress line");
   bool check_targets = false;
   calibrate->add_flag("--check", check_targets, "validate the targets file against its scene and print the plan; run nothing");
+  std::string start_fragment;
+  calibrate->add_option("--start-from", start_fragment, "start the free parameters at a fragment's values (a previous result)");
   auto* report = app.add_subcommand("report", "draw the figures and summary of a run into RUN_report/ (Python)");
   report->add_option("file", run_file, "output HDF5 file of a run")->required();
 
@@ -99,7 +101,9 @@ int main(int argc, char** argv) {
       fjdem::CalibrateOptions calibration;
       calibration.quiet = quiet;
       calibration.check_only = check_targets;
-      const auto result = fjdem::calibrate(fjdem::load_calibration(targets_path), calibration);
+      auto spec = fjdem::load_calibration(targets_path);
+      if (!start_fragment.empty()) fjdem::start_from_fragment(spec, start_fragment);
+      const auto result = fjdem::calibrate(spec, calibration);
       return result.converged || check_targets ? 0 : 1;
     }
     std::vector<std::string> fragment_then_set;

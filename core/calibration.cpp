@@ -782,6 +782,20 @@ double particles_along_axis(int dimension, const std::vector<double>& radius, do
   return seen / section;
 }
 
+void start_from_fragment(CalibrationSpec& spec, const std::string& fragment) {
+  for (const std::string& o : fragment_overrides(fragment)) {
+    const auto eq = o.find('=');
+    for (auto& p : spec.free) {
+      if (o.compare(0, eq, p.key) != 0 || eq != p.key.size()) continue;
+      const double v = std::strtod(o.c_str() + eq + 1, nullptr);
+      if (!(v >= p.lower && v <= p.upper))
+        throw InputError(fragment + ": " + p.key + " = " + o.substr(eq + 1) + " is outside the bounds [" +
+                         std::to_string(p.lower) + ", " + std::to_string(p.upper) + "] of " + spec.source_name);
+      p.start = v;
+    }
+  }
+}
+
 std::vector<std::string> fragment_overrides(const std::string& path) {
   toml::table root;
   try {

@@ -180,6 +180,11 @@ double gap_from_compaction_strain(double compaction_strain, double length, doubl
 double particles_along_axis(int dimension, const std::vector<double>& radius, double width, double depth,
                             double height, const std::string& shape);
 
+// Starts the free parameters of `spec` at the values a fragment gives them (a previous
+// calibration's result, `fjdem calibrate --start-from`); a value outside a parameter's bounds is
+// an InputError. Parameters the fragment does not set keep their start.
+void start_from_fragment(CalibrationSpec& spec, const std::string& fragment);
+
 // The scene keys of a fragment file (TOML tables) as "--set key=value" strings, so that
 // `fjdem run SCENE --set-file FRAGMENT` applies a calibration result.
 std::vector<std::string> fragment_overrides(const std::string& path);

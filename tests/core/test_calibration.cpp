@@ -314,6 +314,16 @@ TEST_CASE("a calibration fragment becomes --set overrides that a scene accepts",
   CHECK(scene.material.effective_modulus == 3.1e9);
   CHECK(scene.flat_joint.bonded_fraction == 0.45);
   CHECK(scene.flat_joint.gap == 3.2e-6);
+
+  // --start-from: the free parameters start where the fragment left them; the tie (gap) and the
+  // parameter it does not set (sigma_t) keep theirs; a value out of bounds is refused.
+  CalibrationSpec spec = parse_calibration(kGoodTargets, "targets.toml");
+  start_from_fragment(spec, fragment.string());
+  CHECK(spec.free[0].start == 3.1e9);
+  CHECK(spec.free[1].start == 0.45);
+  CHECK(std::isnan(spec.free[2].start));
+  const auto outside = write_file("fragment_outside.toml", "[material]\neffective_modulus = 3.1e10\n");
+  CHECK_THROWS_AS(start_from_fragment(spec, outside.string()), InputError);
 }
 
 namespace {
