@@ -475,10 +475,6 @@ void keep_trusted(Matrix& J, const Matrix& prior, const std::vector<int>& target
   }
 }
 
-}  // namespace
-
-namespace {
-
 // Fills errors and within_tolerance of an evaluation from its measurement (cleared when it failed).
 void assess(CalibrationIteration& it, const std::vector<double>& targets, const std::vector<double>& tolerance) {
   const std::size_t m = targets.size();
@@ -494,6 +490,21 @@ Vector log_residual(const std::vector<double>& measured, const std::vector<doubl
   Vector r(targets.size());
   for (std::size_t i = 0; i < targets.size(); ++i) r(i) = std::log(measured[i] / targets[i]);
   return r;
+}
+
+// Evaluates `model` at `point`, assesses it and appends it to `history` (shown to on_iteration).
+CalibrationIteration evaluate_into(const CalibrationModel& model, const std::vector<double>& point,
+                                   const std::vector<double>& targets, const std::vector<double>& tolerance,
+                                   std::vector<CalibrationIteration>& history,
+                                   const std::function<void(const CalibrationIteration&)>& on_iteration) {
+  CalibrationIteration it;
+  it.index = static_cast<int>(history.size()) + 1;
+  it.parameters = point;
+  it.measured = model(point, it);
+  assess(it, targets, tolerance);
+  history.push_back(it);
+  if (on_iteration) on_iteration(it);
+  return it;
 }
 
 }  // namespace
@@ -538,16 +549,11 @@ SecantState solve_secant(const CalibrationModel& model, const std::vector<double
     }
   };
   auto evaluate = [&](const Vector& x, Vector& r) {
-    CalibrationIteration it;
-    it.index = static_cast<int>(state.history.size()) + 1;
-    it.parameters.resize(n);
-    for (int j = 0; j < n; ++j) it.parameters[j] = std::exp(x(j));
-    it.measured = model(it.parameters, it);
+    std::vector<double> point(n);
+    for (int j = 0; j < n; ++j) point[j] = std::exp(x(j));
+    const CalibrationIteration it = evaluate_into(model, point, targets, options.tolerance, state.history, on_iteration);
     ++evaluations;
-    assess(it, targets, options.tolerance);
     if (!it.measured.empty()) r = log_residual(it.measured, targets);
-    state.history.push_back(it);
-    if (on_iteration) on_iteration(it);
     consider(it);
     return !it.measured.empty();
   };
@@ -662,7 +668,6 @@ SecantState solve_secant(const CalibrationModel& model, const std::vector<double
     x = x_new;
     r = r_new;
   }
-  if (met) state.converged = true;
   state.sensitivity.assign(static_cast<std::size_t>(m) * n, 0.0);
   for (int i = 0; i < m; ++i)
     for (int j = 0; j < n; ++j) state.sensitivity[i * n + j] = J(i, j);
@@ -679,13 +684,7 @@ SecantState solve_mapped(const CalibrationModel& cheap, const CalibrationModel& 
   double best_full = INFINITY;
   // One evaluation of the full model, kept in the history; true when it met every target.
   auto evaluate_full = [&](const std::vector<double>& point, std::vector<double>& measured) {
-    CalibrationIteration it;
-    it.index = static_cast<int>(result.history.size()) + 1;
-    it.parameters = point;
-    it.measured = full(point, it);
-    assess(it, targets, options.tolerance);
-    result.history.push_back(it);
-    if (on_iteration) on_iteration(it);
+    const CalibrationIteration it = evaluate_into(full, point, targets, options.tolerance, result.history, on_iteration);
     measured = it.measured;
     const double worst = worst_error(it, options.tolerance);
     if (worst < best_full) {
@@ -714,13 +713,7 @@ SecantState solve_mapped(const CalibrationModel& cheap, const CalibrationModel& 
       break;
     }
     if (cheap_measured.empty()) {  // the cheap model at the same point
-      CalibrationIteration it;
-      it.index = static_cast<int>(result.history.size()) + 1;
-      it.parameters = point;
-      it.measured = cheap(point, it);
-      assess(it, targets, options.tolerance);
-      result.history.push_back(it);
-      if (on_iteration) on_iteration(it);
+      const CalibrationIteration it = evaluate_into(cheap, point, targets, options.tolerance, result.history, on_iteration);
       ++cheap_done;
       if (it.measured.empty()) {
         result.stop_reason = "the run on the cheap model failed";
@@ -786,7 +779,7 @@ void start_from_fragment(CalibrationSpec& spec, const std::string& fragment) {
   for (const std::string& o : fragment_overrides(fragment)) {
     const auto eq = o.find('=');
     for (auto& p : spec.free) {
-      if (o.compare(0, eq, p.key) != 0 || eq != p.key.size()) continue;
+      if (o.substr(0, eq) != p.key) continue;
       const double v = std::strtod(o.c_str() + eq + 1, nullptr);
       if (!(v >= p.lower && v <= p.upper))
         throw InputError(fragment + ": " + p.key + " = " + o.substr(eq + 1) + " is outside the bounds [" +

@@ -84,7 +84,7 @@ KOKKOS_INLINE_FUNCTION void element_geometry(const FlatJointLaw& law, const Sect
 
 template <int Dim>
 KOKKOS_INLINE_FUNCTION void element_geometry(const FlatJointLaw& law, int e, double rbar, double& area, double offset[2]) {
-  element_geometry<Dim>(law, Dim == 3 ? sector_table(law) : SectorTable{}, e, rbar, area, offset);
+  element_geometry<Dim>(law, sector_table(law), e, rbar, area, offset);
 }
 
 // Per-contact flat-joint state, indexed contact x element (remapped with the contact store).
@@ -306,7 +306,7 @@ template <int Dim, class Elements>
 JointStep<Dim> flat_joint_step(const FlatJointLaw& law, const Vec<Dim>& xa, const Spin<Dim>& wa, double ra,
                                const Vec<Dim>& xb, const Spin<Dim>& wb, double rb, const PairGeometry<Dim>& g,
                                double dt, Vec<Dim>& t1, const Elements& elem) {
-  return flat_joint_step<Dim>(law, Dim == 3 ? sector_table(law) : SectorTable{}, xa, wa, ra, xb, wb, rb, g, dt, t1, elem);
+  return flat_joint_step<Dim>(law, sector_table(law), xa, wa, ra, xb, wb, rb, g, dt, t1, elem);
 }
 
 }  // namespace fjdem
@@ -348,7 +348,7 @@ DissipationSums compute_contacts_with_joints(const Particles<Dim>& p, const Cont
   auto first = s.first; auto second = s.second; auto shear = s.shear_force;
   auto force = s.force_on_second; auto m_first = s.moment_on_first; auto m_second = s.moment_on_second;
   auto energy = s.elastic_energy; auto magnitude = s.force_magnitude; auto touching = s.touching;
-  const SectorTable table = Dim == 3 ? sector_table(fj) : SectorTable{};
+  const SectorTable table = sector_table(fj);  // unused in 2D
   DissipationSums total;
   Kokkos::parallel_reduce("flat_joint_contacts", s.count, KOKKOS_LAMBDA(int c, DissipationSums& lost) {
     const int a = first(c), b = second(c);
