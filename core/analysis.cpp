@@ -38,7 +38,7 @@ const std::vector<std::string>& damage_stage_names() {
   return names;
 }
 
-CurveAnalysis analyse_curve(const std::vector<CurvePoint>& c) {
+CurveAnalysis analyse_curve(const std::vector<CurvePoint>& c, double given_compaction_strain) {
   CurveAnalysis a;
   if (c.size() < 10) return a;
   size_t peak = 0;
@@ -56,13 +56,18 @@ CurveAnalysis analyse_curve(const std::vector<CurvePoint>& c) {
   a.poisson_ratio = -slope(c, lo, hi, &CurvePoint::lateral_strain);
 
   // End of compaction: the tangent modulus (local least squares over a window) first reaches
-  // 90 % of E. Before it the curve is concave up.
+  // 90 % of E. Before it the curve is concave up. Where that happens moves with every bump of a
+  // jagged curve, so a strain the laboratory gives takes its place.
   const size_t window = std::max<size_t>(2, peak / 25);
   size_t compaction_end = 0;
-  for (size_t i = window; i + window <= hi; ++i) {
-    if (slope(c, i - window, i + window, &CurvePoint::deviator) >= 0.9 * a.modulus) {
-      compaction_end = i;
-      break;
+  if (given_compaction_strain > 0) {
+    while (compaction_end < peak && c[compaction_end].axial_strain < given_compaction_strain) ++compaction_end;
+  } else {
+    for (size_t i = window; i + window <= hi; ++i) {
+      if (slope(c, i - window, i + window, &CurvePoint::deviator) >= 0.9 * a.modulus) {
+        compaction_end = i;
+        break;
+      }
     }
   }
   a.compaction_strain = c[compaction_end].axial_strain;

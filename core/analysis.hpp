@@ -29,7 +29,7 @@ struct CurveAnalysis {
   double modulus = 0;            // E: tangent, least squares over 40-60 % of the peak
   double initial_modulus = 0;    // E0: least-squares slope over the compaction stage
   double poisson_ratio = 0;      // -d(lateral)/d(axial) over 40-60 % of the peak
-  double compaction_strain = 0;  // end of the concave-up stage
+  double compaction_strain = 0;  // end of the concave-up stage (detected or given)
   double crack_initiation_stress = 0;  // deviator when 5 % of the pre-peak cracks have formed
   double crack_damage_stress = 0;      // volumetric strain reversal (or modulus drop, see docs)
   bool damage_from_volumetric = false;
@@ -37,7 +37,9 @@ struct CurveAnalysis {
   std::vector<DamageStage> stages;  // six, in order
 };
 
-CurveAnalysis analyse_curve(const std::vector<CurvePoint>& curve);
+// compaction_strain > 0 fixes the end of the compaction stage (the laboratory's epsilon_0, so
+// that E0 spans the same strains as the laboratory's); 0 detects it on the curve.
+CurveAnalysis analyse_curve(const std::vector<CurvePoint>& curve, double compaction_strain = 0.0);
 // The names of the six stages, in order.
 const std::vector<std::string>& damage_stage_names();
 

@@ -1474,14 +1474,23 @@ class Calibration {
       out << "# Not verified on the full specimen.\n";
     }
     out << "# Use: fjdem run " << scene_path_ << " --set-file " << fragment_file_ << "\n";
-    std::map<std::string, std::vector<std::pair<std::string, double>>> tables;
-    for (std::size_t k = 0; k < result.keys.size(); ++k) {
-      const auto dot = result.keys[k].find('.');
-      tables[result.keys[k].substr(0, dot)].emplace_back(result.keys[k].substr(dot + 1), result.values[k]);
+    // The model the targets were met with: the calibrated keys, and the `set` keys that shape the
+    // model (the specimen, its bonds, how E0 is measured). The instruments are left to the run.
+    std::map<std::string, std::map<std::string, std::string>> tables;
+    auto put = [&](const std::string& key, const std::string& value) {
+      const auto dot = key.find('.');
+      if (dot == std::string::npos) return;
+      tables[key.substr(0, dot)][key.substr(dot + 1)] = value;
+    };
+    const std::set<std::string> instruments = {"acoustic_emission", "fabric", "dic", "output", "checkpoint"};
+    for (const std::string& o : spec_.scene_overrides) {
+      const auto eq = o.find('=');
+      if (eq != std::string::npos && !instruments.count(o.substr(0, o.find('.')))) put(o.substr(0, eq), o.substr(eq + 1));
     }
+    for (std::size_t k = 0; k < result.keys.size(); ++k) put(result.keys[k], real_text(result.values[k]));
     for (const auto& [table, keys] : tables) {
       out << "\n[" << table << "]\n";
-      for (const auto& [key, value] : keys) out << key << " = " << real_text(value) << "\n";
+      for (const auto& [key, value] : keys) out << key << " = " << value << "\n";
     }
   }
 

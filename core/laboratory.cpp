@@ -682,7 +682,7 @@ class LaboratoryTest {
     }
     progress_.end();
     summary_.peak_stress = sigma1_at_peak;
-    summary_.curve = analyse_curve(curve);
+    summary_.curve = analyse_curve(curve, scene_.loading.compaction_strain);
     write_curve_analysis(curve_steps, curve_times, curve, start_step, start_time);
     if (fabric_) summarise_fabric(strain_at_peak);
     if (surface_) surface_->finish(summary_.curve, *out_);

@@ -122,6 +122,7 @@ const Key kKeys[] = {
     {FJDEM_KEY(loading.servo_gain), open_closed(0, 1)},
     {FJDEM_KEY(loading.quasi_static_limit), above(0)},
     {FJDEM_KEY(loading.lateral), {}, "", "servo|membrane"},
+    {FJDEM_KEY(loading.compaction_strain), closed_open(0, 1)},
 
     {FJDEM_KEY(output.file), {}, "", "", true},
     {FJDEM_KEY(output.sample_interval), at_least(1)},

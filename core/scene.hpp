@@ -80,6 +80,7 @@ struct LoadingParams {
   double servo_gain = 0.5;            // fraction of the PFC servo gain (stable below 1)
   double quasi_static_limit = 0.01;   // warn when the unbalanced-force ratio exceeds it
   std::string lateral = "servo";      // servo (lateral walls) | membrane (the FEM membrane, [membrane])
+  double compaction_strain = 0.0;     // end of the compaction stage as the laboratory saw it; 0 = detected
 };
 
 struct OutputParams {

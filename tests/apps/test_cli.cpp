@@ -126,3 +126,43 @@ TEST_CASE("every scene shipped in scenes/ is valid", "[cli][scenes]") {
   }
   CHECK(checked >= 6);
 }
+
+TEST_CASE("fjdem calibrate writes a fragment that, with the scene, reproduces the run it reports", "[cli][calibration]") {
+  // One full-specimen run (budget 1): the fragment must carry what shapes the model, the
+  // calibrated keys and the `set` keys (bonds per element, E0 over a given strain), and leave
+  // out the instruments (AE), so that `fjdem run SCENE --set-file FRAGMENT` is that run again.
+  const fs::path dir = fs::temp_directory_path() / ("fjdem_cli_calibrate_" + std::to_string(getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  const std::string scene = std::string(FJDEM_SOURCE_DIR) + "/scenes/tests/small_bonded_2d.toml";
+  const auto targets = write_scene("targets.toml",
+                                   "scene = \"" + scene + "\"\n"
+                                   "set = [\"flat_joint.bonding=\\\"element\\\"\", \"loading.compaction_strain=2e-3\", "
+                                   "\"acoustic_emission.enabled=false\"]\n"
+                                   "[targets]\nmodulus = 1e9\n"
+                                   "[[free]]\nkey = \"material.effective_modulus\"\nmin = 5e8\nmax = 1e10\nstart = 2.5e9\n"
+                                   "[budget]\nruns = 1\n[output]\nprefix = \"" + (dir / "cal").string() + "\"\n");
+  auto r = run("calibrate " + targets.string());
+  INFO(r.output);
+  REQUIRE((r.code == 0 || r.code == 1));
+  std::ifstream in(dir / "cal_fragment.toml");
+  std::stringstream text;
+  text << in.rdbuf();
+  const std::string fragment = text.str();
+  CHECK(fragment.find("bonding = \"element\"") != std::string::npos);
+  CHECK(fragment.find("compaction_strain = 2e-3") != std::string::npos);
+  CHECK(fragment.find("effective_modulus = 2.5e+09") != std::string::npos);
+  CHECK(fragment.find("acoustic_emission") == std::string::npos);
+  // The reported E of the run, "modulus 1.234e+09 (target ...": the same run again gives it.
+  const auto at = fragment.find(": modulus ");
+  REQUIRE(at != std::string::npos);
+  const double reported = std::strtod(fragment.c_str() + at + 10, nullptr);
+  r = run("run " + scene + " --quiet --set-file " + (dir / "cal_fragment.toml").string() + " --set specimen.load_from='\"" +
+          (dir / "cal_runs" / "full_specimen.h5").string() + "\"' --output " + (dir / "again.h5").string());
+  REQUIRE(r.code == 0);
+  const auto line = r.output.find("E (tangent, 40-60% peak) [MPa]");
+  REQUIRE(line != std::string::npos);
+  const double again = std::strtod(r.output.c_str() + r.output.find_first_of("0123456789", line + 31), nullptr) * 1e6;
+  CHECK(again == Approx(reported).epsilon(1e-3));
+  fs::remove_all(dir);
+}
