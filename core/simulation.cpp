@@ -66,7 +66,8 @@ Simulation<Dim>::Simulation(Particles<Dim> particles, WallSet<Dim> walls, const 
   if (skin <= 0.0) skin = 0.2 * mean_particle_radius(particles_);
   neighbors_ = NeighborSearch<Dim>(skin, config_.range);
   wall_shear_ = Kokkos::View<double***>("wall_shear", n, kMaxWalls, Dim);
-  wall_partial_ = Kokkos::View<double***>("wall_partial", n, kMaxWalls, WallColumn<Dim>::kCount);
+  wall_partials_.value = Kokkos::View<double***>("wall_partial", n, kMaxWalls, WallColumn<Dim>::kCount);
+  wall_partials_.active = Kokkos::View<unsigned char**>("wall_partial_active", n, kMaxWalls);
   wall_block_sums_ = Kokkos::View<double***>("wall_block_sums", (n + kWallBlock - 1) / kWallBlock, kMaxWalls,
                                              WallColumn<Dim>::kCount);
   if (config_.flat_joints) cracks_ = CrackBuffer<Dim>(config_.crack_capacity);
@@ -353,9 +354,9 @@ void Simulation<Dim>::evaluate_forces(double dt) {
   // The membrane's sums take the slot after the walls and are reduced with theirs.
   const int slots = walls_.count + (membrane_ ? 1 : 0);
   if (slots == 0) return;
-  if (walls_.count > 0) add_wall_forces(particles_, walls_, config_.law, dt, wall_shear_, wall_partial_);
-  if (membrane_) membrane_->add_forces(particles_, config_.law, dt, wall_partial_, walls_.count);
-  const auto sums = sum_wall_partials(wall_partial_, wall_block_sums_, particles_.count, slots);
+  if (walls_.count > 0) add_wall_forces(particles_, walls_, config_.law, dt, wall_shear_, wall_partials_);
+  if (membrane_) membrane_->add_forces(particles_, config_.law, dt, wall_partials_, walls_.count);
+  const auto sums = sum_wall_partials(wall_partials_, wall_block_sums_, particles_.count, slots);
   using Col = WallColumn<Dim>;
   for (int w = 0; w < slots; ++w) {
     const double* row = &sums[w * Col::kCount];

@@ -178,7 +178,8 @@ class Simulation {
   SimulationConfig config_;
   ContactStore<Dim> contacts_;
   NeighborSearch<Dim> neighbors_;
-  Kokkos::View<double***> wall_shear_, wall_partial_, wall_block_sums_;
+  Kokkos::View<double***> wall_shear_, wall_block_sums_;
+  WallPartials wall_partials_;
   std::vector<WallLoad<Dim>> wall_loads_;
   std::shared_ptr<MembraneCoupling<Dim>> membrane_;  // null unless attach_membrane
   WallLoad<Dim> membrane_load_;

@@ -203,10 +203,10 @@ void MembraneCoupling<Dim>::advance(const Particles<Dim>& p, const WallSet<Dim>&
 
 template <int Dim>
 void MembraneCoupling<Dim>::add_forces(const Particles<Dim>& p, const ContactLaw& law, double dt,
-                                       const Kokkos::View<double***>& partial, int slot) {
+                                       const WallPartials& partials, int slot) {
   {
     Stopwatch watch(counters_.seconds_contact);
-    add_membrane_forces(p, facets_, law, config_.contact_stiffness, config_.friction, dt, partial, slot);
+    add_membrane_forces(p, facets_, law, config_.contact_stiffness, config_.friction, dt, partials, slot);
   }
   if (!gather_due_) return;
   Stopwatch watch(counters_.seconds_exchange);

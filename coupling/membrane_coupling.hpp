@@ -39,7 +39,7 @@ class MembraneCoupling {
   // First candidate lists; nodal forces are gathered at the next add_forces.
   void attach(const Particles<Dim>& p, double skin);
   void advance(const Particles<Dim>& p, const WallSet<Dim>& walls, double dt, bool particles_rebuilt);
-  void add_forces(const Particles<Dim>& p, const ContactLaw& law, double dt, const Kokkos::View<double***>& partial,
+  void add_forces(const Particles<Dim>& p, const ContactLaw& law, double dt, const WallPartials& partials,
                   int slot);
   // The critical step of the particles near the membrane (kernels/membrane_contact.hpp).
   double particle_critical_time_step(const Particles<Dim>& p, const ContactStore<Dim>& s, const WallSet<Dim>& walls,

@@ -330,12 +330,12 @@ int build_facet_candidates(const Particles<Dim>& p, MembraneFacets<Dim>& m, doub
   return 2;  // the total of the scan, the overflow flag
 }
 
-// Adds the facet forces to p.force / p.moment and leaves the per-particle sums in
-// partial(i, slot, WallColumn) (summed in fixed blocks with the walls' own).
+// Adds the facet forces to p.force / p.moment and leaves the per-particle sums in slot `slot` of
+// partials (summed in fixed blocks with the walls' own); a particle with no facet in reach has none.
 template <int Dim>
 void add_membrane_forces(const Particles<Dim>& p, const MembraneFacets<Dim>& m, const ContactLaw& law,
-                         double fixed_stiffness, double friction, double dt, const Kokkos::View<double***>& partial,
-                         int slot) {
+                         double fixed_stiffness, double friction, double dt, const WallPartials& partials, int slot) {
+  auto partial = partials.value; auto active = partials.active;
   auto x = p.x; auto v = p.v; auto omega = p.omega; auto radius = p.radius; auto mass = p.mass;
   auto force = p.force; auto moment = p.moment;
   auto count = m.candidate_count; auto candidate = m.candidate; auto nodes = m.facet_nodes; auto edges = m.facet_edges;
@@ -394,7 +394,9 @@ void add_membrane_forces(const Particles<Dim>& p, const MembraneFacets<Dim>& m, 
       store<Dim>(force, i, f_total);
       store<kSpinDim<Dim>>(moment, i, m_total);
     }
-    for (int k = 0; k < Col::kCount; ++k) partial(i, slot, k) = sums[k];
+    active(i, slot) = found > 0 ? 1 : 0;
+    if (found > 0)
+      for (int k = 0; k < Col::kCount; ++k) partial(i, slot, k) = sums[k];
   });
 }
 

@@ -48,6 +48,13 @@ struct WallColumn {
   };
 };
 
+// Per-particle wall sums of one step: value(i, slot, WallColumn), valid only where active(i, slot)
+// is 1. Most particles touch no wall, so their rows are neither written nor read again.
+struct WallPartials {
+  Kokkos::View<double***> value;
+  Kokkos::View<unsigned char**> active;
+};
+
 // Geometry of a particle against a wall: n from the wall to the particle, gap, contact point,
 // and the velocity of the wall surface there.
 template <int Dim>
@@ -78,12 +85,13 @@ KOKKOS_INLINE_FUNCTION WallGeometry<Dim> wall_geometry(const Wall<Dim>& w, const
   return g;
 }
 
-// Adds wall forces to p.force / p.moment; partial(i, w, column) per WallColumn.
+// Adds wall forces to p.force / p.moment and leaves their sums in partials (slots 0 .. walls - 1).
 template <int Dim>
 void add_wall_forces(const Particles<Dim>& p, const WallSet<Dim>& walls, const ContactLaw& law, double dt,
-                     const Kokkos::View<double***>& shear, const Kokkos::View<double***>& partial) {
+                     const Kokkos::View<double***>& shear, const WallPartials& partials) {
   auto x = p.x; auto v = p.v; auto omega = p.omega; auto radius = p.radius; auto mass = p.mass;
   auto force = p.force; auto moment = p.moment;
+  auto partial = partials.value; auto active = partials.active;
   Kokkos::parallel_for("wall_forces", p.count, KOKKOS_LAMBDA(int i) {
     const Vec<Dim> xi = load<Dim>(x, i);
     const Vec<Dim> vi = load<Dim>(v, i);
@@ -96,14 +104,18 @@ void add_wall_forces(const Particles<Dim>& p, const WallSet<Dim>& walls, const C
       wall_law.friction = walls.wall[w].friction;
       Vec<Dim> fs;
       for (int k = 0; k < Dim; ++k) fs[k] = shear(i, w, k);
+      const Vec<Dim> fs_before = fs;
       const Vec<Dim> du = (vi + cross(wi, g.point - xi)) - g.wall_velocity;
       const double kn = wall_normal_stiffness<Dim>(radius(i), law);
       const auto f = linear_contact_law<Dim>(g.normal, g.gap, du, kn, mass(i), wall_law, dt, fs);
+      for (int k = 0; k < Dim; ++k)
+        if (fs[k] != fs_before[k]) shear(i, w, k) = fs[k];
+      // Apart and without a spring to let go, every column is zero: skip the row.
+      const bool acts = f.touching || f.dissipated != 0.0;
+      active(i, w) = acts ? 1 : 0;
+      if (!acts) continue;
       using Col = WallColumn<Dim>;
-      for (int k = 0; k < Dim; ++k) {
-        shear(i, w, k) = fs[k];
-        partial(i, w, Col::kForce + k) = f.on_b[k];
-      }
+      for (int k = 0; k < Dim; ++k) partial(i, w, Col::kForce + k) = f.on_b[k];
       partial(i, w, Col::kNormalForce) = dot(f.on_b, g.normal);
       partial(i, w, Col::kStiffness) = f.normal_stiffness;
       partial(i, w, Col::kElastic) = f.elastic_energy;
@@ -119,23 +131,28 @@ void add_wall_forces(const Particles<Dim>& p, const WallSet<Dim>& walls, const C
   });
 }
 
-// Sums partial(i, w, k) over particles in fixed blocks (deterministic on every backend).
-// Returns sums[w * columns + k] on the host.
+// Sums the active rows of the partials over particles in fixed blocks, in particle order
+// (deterministic on every backend). Returns sums[w * columns + k] on the host.
 // block_sums must have (particles + kWallBlock - 1) / kWallBlock rows.
 constexpr int kWallBlock = 256;
-inline std::vector<double> sum_wall_partials(const Kokkos::View<double***>& partial,
-                                             const Kokkos::View<double***>& block_sums, int particles, int walls) {
+constexpr int kMaxWallColumns = 8;
+static_assert(WallColumn<3>::kCount <= kMaxWallColumns, "a block sum holds every column");
+inline std::vector<double> sum_wall_partials(const WallPartials& partials, const Kokkos::View<double***>& block_sums,
+                                             int particles, int walls) {
   constexpr int kBlock = kWallBlock;
+  auto partial = partials.value; auto active = partials.active;
   const int columns = static_cast<int>(partial.extent(2));
   const int blocks = (particles + kBlock - 1) / kBlock;
   Kokkos::parallel_for("wall_block_sums", blocks, KOKKOS_LAMBDA(int b) {
     const int end = compat::min(particles, (b + 1) * kBlock);
-    for (int w = 0; w < walls; ++w)
-      for (int k = 0; k < columns; ++k) {
-        double s = 0.0;
-        for (int i = b * kBlock; i < end; ++i) s += partial(i, w, k);
-        block_sums(b, w, k) = s;
-      }
+    for (int w = 0; w < walls; ++w) {
+      double s[kMaxWallColumns];
+      for (int k = 0; k < columns; ++k) s[k] = 0.0;
+      for (int i = b * kBlock; i < end; ++i)
+        if (active(i, w))
+          for (int k = 0; k < columns; ++k) s[k] += partial(i, w, k);
+      for (int k = 0; k < columns; ++k) block_sums(b, w, k) = s[k];
+    }
   });
   auto host = Kokkos::create_mirror_view(block_sums);
   Kokkos::deep_copy(host, block_sums);  // the one device->host copy of wall forces per step
