@@ -814,6 +814,19 @@ std::vector<std::string> fragment_overrides(const std::string& path) {
   return out;
 }
 
+double summary_value(const std::string& text, const std::string& label) {
+  std::istringstream lines(text);
+  for (std::string line; std::getline(lines, line);) {
+    const auto first = line.find_first_not_of(' ');
+    if (first == std::string::npos || line.compare(first, label.size(), label) != 0) continue;
+    const char* rest = line.c_str() + first + label.size();
+    char* end = nullptr;
+    const double v = std::strtod(rest, &end);
+    if (end != rest) return v;
+  }
+  return NAN;
+}
+
 // ---- The DEM calibration -------------------------------------------------------------------
 
 namespace {
@@ -906,21 +919,6 @@ double rounded(double v) {
   char buf[40];
   std::snprintf(buf, sizeof buf, "%.6g", v);
   return std::strtod(buf, nullptr);
-}
-
-// A value of an end-of-run summary (core/laboratory.cpp format_summary): the number after
-// `label` on its line. NaN when absent.
-double summary_value(const std::string& text, const std::string& label) {
-  std::istringstream lines(text);
-  for (std::string line; std::getline(lines, line);) {
-    const auto first = line.find_first_not_of(' ');
-    if (first == std::string::npos || line.compare(first, label.size(), label) != 0) continue;
-    const char* rest = line.c_str() + first + label.size();
-    char* end = nullptr;
-    const double v = std::strtod(rest, &end);
-    if (end != rest) return v;
-  }
-  return NAN;
 }
 
 // One laboratory test that the targets need.

@@ -4,12 +4,14 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <cmath>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
 #include <string>
 
+#include "core/calibration.hpp"
 #include "tests/support.hpp"
 
 namespace fs = std::filesystem;
@@ -160,9 +162,8 @@ TEST_CASE("fjdem calibrate writes a fragment that, with the scene, reproduces th
   r = run("run " + scene + " --quiet --set-file " + (dir / "cal_fragment.toml").string() + " --set specimen.load_from='\"" +
           (dir / "cal_runs" / "full_specimen.h5").string() + "\"' --output " + (dir / "again.h5").string());
   REQUIRE(r.code == 0);
-  const auto line = r.output.find("E (tangent, 40-60% peak) [MPa]");
-  REQUIRE(line != std::string::npos);
-  const double again = std::strtod(r.output.c_str() + r.output.find_first_of("0123456789", line + 31), nullptr) * 1e6;
+  const double again = fjdem::summary_value(r.output, "E (tangent, 40-60% peak) [MPa]") * 1e6;
+  REQUIRE(std::isfinite(again));  // the summary has the line
   CHECK(again == Approx(reported).epsilon(1e-3));
   fs::remove_all(dir);
 }
