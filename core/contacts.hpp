@@ -30,7 +30,6 @@ struct ContactStore {
   Vectors force_on_second;            // N; `first` gets the opposite
   Spins moment_on_first, moment_on_second;  // N m, about each particle centre
   Kokkos::View<double*> elastic_energy;     // J stored in the contact
-  Kokkos::View<double*> force_magnitude;    // N, |force_on_second| for the unbalanced ratio
   Kokkos::View<int*> touching;              // 1 when the surfaces touch
 
   // Per-particle gather list: entries of particle i are particle_entries(particle_start(i) ..
@@ -85,7 +84,6 @@ void remap_contact_history(ContactStore<Dim>& s) {
     s.moment_on_first = typename ContactStore<Dim>::Spins("moment_on_first", cap);
     s.moment_on_second = typename ContactStore<Dim>::Spins("moment_on_second", cap);
     s.elastic_energy = Kokkos::View<double*>("elastic_energy", cap);
-    s.force_magnitude = Kokkos::View<double*>("force_magnitude", cap);
     s.touching = Kokkos::View<int*>("touching", cap);
     s.capacity = cap;
   }

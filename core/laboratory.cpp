@@ -38,6 +38,14 @@ const std::vector<std::string>& crack_columns() {
   return columns;
 }
 
+// The rows /cracks and /ae_events held when each particle frame was written: the XDMF file shows
+// those with the frame, and a restart reads them back (events are recorded when they finish,
+// which their columns do not tell).
+const std::vector<std::string>& frame_row_columns() {
+  static const std::vector<std::string> columns = {"step", "cracks", "ae_events"};
+  return columns;
+}
+
 const std::vector<std::string>& damage_stage_columns() {
   static const std::vector<std::string> columns = {"stage",     "strain_from", "strain_to", "stress_from", "stress_to",
                                                    "cracks",    "step_from",   "step_to",   "time_from",   "time_to"};
@@ -459,6 +467,8 @@ class LaboratoryTest {
     std::vector<double> damage(p.count, 0.0);
     if (scene_.flat_joint.enabled) damage = host(particle_damage<Dim>(sim_.contacts(), sim_.joints(), installed_bonds_));
     const std::uint64_t joints = write_joint_rows();
+    out_->append_row("frame_rows", {static_cast<double>(sim_.step_count()), static_cast<double>(out_->rows("cracks")),
+                                    static_cast<double>(out_->rows("ae_events"))});
     out_->append_frame(sim_.step_count(), sim_.time(),
                        {host(p.x), host(p.v), host(p.omega), host(p.radius), host(p.force), damage});
     xdmf_->add_frame(*out_, sim_.step_count(), sim_.time(), joints);
@@ -871,6 +881,7 @@ RunSummary run_dimension(const Scene& scene, const RunOptions& options) {
     out.define_table("fabric_rose", fabric_rose_columns(Dim));
   }
   define_surface_outputs(out, scene);
+  out.define_table("frame_rows", frame_row_columns());
   out.define_frames(specimen.count(), frame_fields<Dim>());
   out.start();
 

@@ -503,11 +503,11 @@ double Simulation<Dim>::unbalanced_force_ratio() const {
   Kokkos::parallel_reduce("unbalanced", particles_.count, KOKKOS_LAMBDA(int i, double& s) {
     s += norm(load<Dim>(force, i));
   }, unbalanced);
-  auto magnitude = contacts_.force_magnitude;
+  auto on_second = contacts_.force_on_second;
   auto touching = contacts_.touching;
   double contact = 0.0;
   Kokkos::parallel_reduce("contact_force", contacts_.count, KOKKOS_LAMBDA(int c, double& s) {
-    if (touching(c)) s += magnitude(c);
+    if (touching(c)) s += norm(load<Dim>(on_second, c));
   }, contact);
   const int touching_count = touching_contacts();
   if (touching_count == 0 || contact == 0.0) return unbalanced > 0.0 ? 1.0 : 0.0;
@@ -608,7 +608,6 @@ void Simulation<Dim>::save_state(CheckpointWriter& w) const {
     w.view("moment_on_first", c.moment_on_first);
     w.view("moment_on_second", c.moment_on_second);
     w.view("elastic_energy", c.elastic_energy);
-    w.view("force_magnitude", c.force_magnitude);
     w.view("touching", c.touching);
     w.view("particle_start", c.particle_start);
     w.view("particle_entries", c.particle_entries);
@@ -730,7 +729,6 @@ void Simulation<Dim>::load_state(CheckpointReader& r) {
     c.moment_on_first = r.view<typename Store::Spins>("moment_on_first", "moment_on_first");
     c.moment_on_second = r.view<typename Store::Spins>("moment_on_second", "moment_on_second");
     c.elastic_energy = r.view<Kokkos::View<double*>>("elastic_energy", "elastic_energy");
-    c.force_magnitude = r.view<Kokkos::View<double*>>("force_magnitude", "force_magnitude");
     c.touching = r.view<Kokkos::View<int*>>("touching", "touching");
     c.particle_start = r.view<Kokkos::View<int*>>("particle_start", "particle_start");
     c.particle_entries = r.view<Kokkos::View<int*>>("particle_entries", "particle_entries");
@@ -772,6 +770,7 @@ void Simulation<Dim>::load_state(CheckpointReader& r) {
       wall.friction = friction[i];
     }
     r.view_into("shear", wall_shear_);
+    Kokkos::deep_copy(wall_partials_.active, 1);  // the restored histories are read on the next step
     auto l = r.group("loads");
     load_loads<Dim>(r, wall_loads_);
   }

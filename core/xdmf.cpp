@@ -333,16 +333,12 @@ void XdmfRecorder::resume(const OutputFile& out) {
   const auto times = out.written("/frames/time");
   const auto offsets = out.written("/joint_frames/offset");
   const auto counts = out.written("/joint_frames/count");
-  // Cracks are in step order and AE events in the order of their first crack, so the rows of
-  // frame k are those up to its step.
-  const auto crack_steps = out.written("/cracks/step");
-  const auto ae_steps = out.written("/ae_events/first_step");
-  auto rows_by = [](const std::vector<double>& sorted, double step) {
-    return static_cast<std::uint64_t>(std::upper_bound(sorted.begin(), sorted.end(), step) - sorted.begin());
-  };
+  // The rows of /cracks and /ae_events each frame showed when it was written.
+  const auto crack_rows = out.written("/frame_rows/cracks");
+  const auto ae_rows = out.written("/frame_rows/ae_events");
   layout_.frames.clear();
   layout_.joint_rows = 0;
-  for (std::size_t k = 0; k < std::min(steps.size(), times.size()); ++k) {
+  for (std::size_t k = 0; k < std::min({steps.size(), times.size(), crack_rows.size(), ae_rows.size()}); ++k) {
     XdmfFrame f;
     f.step = static_cast<std::int64_t>(steps[k]);
     f.time = times[k];
@@ -351,8 +347,8 @@ void XdmfRecorder::resume(const OutputFile& out) {
       f.joint_count = static_cast<std::uint64_t>(counts[k]);
       layout_.joint_rows = f.joint_offset + f.joint_count;
     }
-    f.cracks = std::min(rows_by(crack_steps, steps[k]), layout_.crack_rows);
-    f.ae_events = std::min(rows_by(ae_steps, steps[k]), layout_.ae_rows);
+    f.cracks = std::min(static_cast<std::uint64_t>(crack_rows[k]), layout_.crack_rows);
+    f.ae_events = std::min(static_cast<std::uint64_t>(ae_rows[k]), layout_.ae_rows);
     layout_.frames.push_back(f);
   }
 }

@@ -40,20 +40,29 @@ struct FlatJointLaw {
 enum CrackType : int { kTensionCrack = 1, kShearCrack = 2 };
 enum ElementState : int { kUnbonded = 0, kBonded = 1 };
 
-// The trigonometry of the 3D element layout depends only on the sector count, so a kernel
-// computes it once per launch instead of three sin/cos per element and step. The values are the
-// ones element_geometry computed inline before, so results do not change.
-constexpr int kMaxSectors = 64;  // scenes allow 32; the layout test refines to 64
-struct SectorTable {
+// The element layout depends only on the counts, so a kernel computes it once per launch, for an
+// interface of unit radius: no division or trigonometry is left per element and step. 3D: ring r's
+// area and centroid radius, sector s's mid-angle direction; 2D: the segment width.
+constexpr int kMaxRings = 16, kMaxSectors = 64;  // scenes allow 8 and 32; the layout test refines to 16 and 64
+struct ElementTable {
+  double ring_area[kMaxRings] = {}, ring_inverse_area[kMaxRings] = {}, ring_radius[kMaxRings] = {};
   double cos_mid[kMaxSectors] = {}, sin_mid[kMaxSectors] = {};  // of sector s's mid angle (s + 0.5) alpha
-  double half_alpha = 0.0, sin_half_alpha = 0.0;
+  double segment_width = 0.0, segment_inverse_width = 0.0;      // 2D
 };
 
-KOKKOS_INLINE_FUNCTION SectorTable sector_table(const FlatJointLaw& law) {
-  SectorTable t;
-  const double alpha = 2.0 * kPi / law.sectors;
-  t.half_alpha = 0.5 * alpha;
-  t.sin_half_alpha = compat::sin(0.5 * alpha);
+KOKKOS_INLINE_FUNCTION ElementTable element_table(const FlatJointLaw& law) {
+  ElementTable t;
+  t.segment_width = 2.0 / law.elements;
+  t.segment_inverse_width = 0.5 * law.elements;
+  const double alpha = 2.0 * kPi / law.sectors, half_alpha = 0.5 * alpha;
+  for (int r = 0; r < law.rings && r < kMaxRings; ++r) {
+    const double r_in = static_cast<double>(r) / law.rings, r_out = static_cast<double>(r + 1) / law.rings;
+    t.ring_area[r] = half_alpha * (r_out * r_out - r_in * r_in);
+    t.ring_inverse_area[r] = 1.0 / t.ring_area[r];
+    // Centroid of an annular sector.
+    t.ring_radius[r] = 2.0 / 3.0 * (r_out * r_out * r_out - r_in * r_in * r_in) / (r_out * r_out - r_in * r_in) *
+                       compat::sin(half_alpha) / half_alpha;
+  }
   for (int s = 0; s < law.sectors && s < kMaxSectors; ++s) {
     t.cos_mid[s] = compat::cos((s + 0.5) * alpha);
     t.sin_mid[s] = compat::sin((s + 0.5) * alpha);
@@ -61,30 +70,35 @@ KOKKOS_INLINE_FUNCTION SectorTable sector_table(const FlatJointLaw& law) {
   return t;
 }
 
-// Area and centroid offset (in the joint frame: 2D along t, 3D along t1, t2) of element e.
+// Element e (3D: in ring `ring`, sector `sector`) of an interface of unit radius: its area, 1 /
+// area and centroid offset in the joint frame (2D along t, 3D along t1, t2). For radius rbar the
+// area scales with rbar^(Dim-1) and the offset with rbar.
+struct UnitElement {
+  double area, inverse_area, offset[2];
+};
 template <int Dim>
-KOKKOS_INLINE_FUNCTION void element_geometry(const FlatJointLaw& law, const SectorTable& table, int e, double rbar,
-                                             double& area, double offset[2]) {
+KOKKOS_INLINE_FUNCTION UnitElement unit_element(const ElementTable& t, int e, int ring, int sector) {
   if constexpr (Dim == 2) {
-    const double width = 2.0 * rbar / law.elements;
-    area = width;  // unit thickness
-    offset[0] = -rbar + (e + 0.5) * width;
-    offset[1] = 0.0;
+    return {t.segment_width, t.segment_inverse_width, {-1.0 + (e + 0.5) * t.segment_width, 0.0}};
   } else {
-    const int ring = e / law.sectors, sector = e % law.sectors;
-    const double r_in = rbar * ring / law.rings, r_out = rbar * (ring + 1) / law.rings;
-    area = table.half_alpha * (r_out * r_out - r_in * r_in);
-    // Centroid of an annular sector.
-    const double radius = 2.0 / 3.0 * (r_out * r_out * r_out - r_in * r_in * r_in) / (r_out * r_out - r_in * r_in) *
-                          table.sin_half_alpha / table.half_alpha;
-    offset[0] = radius * table.cos_mid[sector];
-    offset[1] = radius * table.sin_mid[sector];
+    const double radius = t.ring_radius[ring];
+    return {t.ring_area[ring], t.ring_inverse_area[ring], {radius * t.cos_mid[sector], radius * t.sin_mid[sector]}};
   }
+}
+
+// Area and centroid offset of element e of an interface of radius rbar.
+template <int Dim>
+KOKKOS_INLINE_FUNCTION void element_geometry(const FlatJointLaw& law, const ElementTable& table, int e, double rbar,
+                                             double& area, double offset[2]) {
+  const UnitElement u = Dim == 2 ? unit_element<Dim>(table, e, 0, 0) : unit_element<Dim>(table, e, e / law.sectors, e % law.sectors);
+  area = u.area * (Dim == 2 ? rbar : rbar * rbar);
+  offset[0] = u.offset[0] * rbar;
+  offset[1] = u.offset[1] * rbar;
 }
 
 template <int Dim>
 KOKKOS_INLINE_FUNCTION void element_geometry(const FlatJointLaw& law, int e, double rbar, double& area, double offset[2]) {
-  element_geometry<Dim>(law, sector_table(law), e, rbar, area, offset);
+  element_geometry<Dim>(law, element_table(law), e, rbar, area, offset);
 }
 
 // Per-contact flat-joint state, indexed contact x element (remapped with the contact store).
@@ -173,10 +187,23 @@ struct JointStep {
   bool separated = false;  // every element unbonded, and open or the surfaces apart (deletion)
 };
 
+// Energy in the springs of an element carrying fn and fs, with 1 / kn, 1 / ks per unit area and
+// 1 / its area.
+KOKKOS_INLINE_FUNCTION double spring_energy(double fn, const double fs[2], double inverse_kn, double inverse_ks,
+                                            double inverse_area) {
+  return 0.5 * (fn * fn * inverse_kn + (fs[0] * fs[0] + fs[1] * fs[1]) * inverse_ks) * inverse_area;
+}
+
 // Advances one flat joint by one step. Element arrays are accessed through `elem`, which offers
 // state(e), gap(e), normal(e), shear(e, k) and on_crack(e, type, position).
+//
+// The element loop works in the joint frame (t1, t2, n), right-handed with t2 = n x t1: an
+// element at offset re = o0 t1 + o1 t2 opens by du.n + o0 (t1 . (n x dtheta)) + o1 (t2 . (n x
+// dtheta)), and its force -fn n + fs0 t1 + fs1 t2 adds re x f = -o1 fn t1 + o0 fn t2 + (o0 fs1 -
+// o1 fs0) n to the moment. So each element costs a few multiply-adds; the vectors are formed once
+// per joint. 2D is the same with t1 = t = z x n and o1 = 0 (n x dtheta along -t: -dtheta).
 template <int Dim, class Elements>
-KOKKOS_INLINE_FUNCTION JointStep<Dim> flat_joint_step(const FlatJointLaw& law, const SectorTable& table,
+KOKKOS_INLINE_FUNCTION JointStep<Dim> flat_joint_step(const FlatJointLaw& law, const ElementTable& table,
                                                       const Vec<Dim>& xa, const Spin<Dim>& wa, double ra,
                                                       const Vec<Dim>& xb, const Spin<Dim>& wb, double rb,
                                                       const PairGeometry<Dim>& g, double dt, Vec<Dim>& t1,
@@ -184,19 +211,22 @@ KOKKOS_INLINE_FUNCTION JointStep<Dim> flat_joint_step(const FlatJointLaw& law, c
   JointStep<Dim> out;
   const Vec<Dim>& n = g.normal;
   const double rbar = law.radius_multiplier * compat::min(ra, rb);
+  const double area_scale = Dim == 2 ? rbar : rbar * rbar;  // element area = unit area x this
+  const double inverse_area_scale = 1.0 / area_scale;
   const int count = law.element_count(Dim);
   const double kn = law.modulus / (ra + rb);  // per unit area (spec: flat-joint.md, Stiffness)
   const double ks = kn / law.stiffness_ratio;
+  const double inverse_kn = (ra + rb) / law.modulus, inverse_ks = inverse_kn * law.stiffness_ratio;
   if (law.separation_gap > 0.0 && g.gap > law.separation_gap) {
     // The surfaces are further apart than any joint was installed: no interface is left. Element
     // gaps follow the relative rotation, so after large rolling a bonded element can still read
     // "closed"; it is torn off here, in tension.
     for (int e = 0; e < count; ++e) {
       // The energy its springs held the step before is released: by the bond, or lost as slip.
-      double area, off[2];
-      element_geometry<Dim>(law, table, e, rbar, area, off);
-      const double fn = elem.normal(e), fs0 = elem.shear(e, 0), fs1 = Dim == 3 ? elem.shear(e, 1) : 0.0;
-      const double held = 0.5 * fn * fn / (kn * area) + 0.5 * (fs0 * fs0 + fs1 * fs1) / (ks * area);
+      double area, offset[2];
+      element_geometry<Dim>(law, table, e, rbar, area, offset);
+      const double fs[2] = {elem.shear(e, 0), Dim == 3 ? elem.shear(e, 1) : 0.0};
+      const double held = spring_energy(elem.normal(e), fs, inverse_kn, inverse_ks, 1.0 / area);
       if (elem.state(e) == kBonded) {
         elem.state(e) = kUnbonded;
         elem.on_crack(e, kTensionCrack, g.point);
@@ -216,84 +246,107 @@ KOKKOS_INLINE_FUNCTION JointStep<Dim> flat_joint_step(const FlatJointLaw& law, c
   Vec<Dim> t2;
   joint_frame<Dim>(n, t1, t2);
   const Vec<Dim> du = dt * g.relative_velocity;
-  const Vec<Dim> du_shear = du - dot(du, n) * n;
-  double twist = 0.0;  // twist increment about n (3D, when resisted)
+  const double du_n = dot(du, n);
+  double du_t[2] = {dot(du, t1), 0.0};  // shear step along t1, t2
+  double bend[2], twist = 0.0;          // opening per unit offset along t1, t2; twist about n
   if constexpr (Dim == 3) {
+    du_t[1] = dot(du, t2);
+    const Vec<3> n_x_dtheta = cross(n, dtheta);
+    bend[0] = dot(t1, n_x_dtheta);
+    bend[1] = dot(t2, n_x_dtheta);
     if (law.twist) twist = dot(dtheta, n);
+  } else {
+    bend[0] = -dtheta[0];
+    bend[1] = 0.0;
   }
 
-  Spin<Dim> element_moment = Spin<Dim>::zero();  // sum of re x f_e, on b
+  // Sums over the elements, in the joint frame: force (along n, t1, t2) and moment (t1, t2, n).
+  double force_n = 0.0, force_t[2] = {0.0, 0.0}, moment_frame[3] = {0.0, 0.0, 0.0};
   bool all_open = true, all_unbonded = true;
-  for (int e = 0; e < count; ++e) {
-    double area, off[2];
-    element_geometry<Dim>(law, table, e, rbar, area, off);
-    const Vec<Dim> re = off[0] * t1 + off[1] * t2;
-    const double dn = dot(du + cross(dtheta, re), n);
-    Vec<Dim> ds = du_shear;
-    if constexpr (Dim == 3) ds += twist * cross(n, re);
-    elem.gap(e) += dn;
-    const double gap = elem.gap(e);
+  for (int e = 0, ring = 0, sector = 0; e < count; ++e) {
+    const UnitElement u = unit_element<Dim>(table, e, ring, sector);
+    if (++sector == law.sectors) {
+      sector = 0;
+      ++ring;
+    }
+    const double area = u.area * area_scale, inverse_area = u.inverse_area * inverse_area_scale;
+    const double o0 = u.offset[0] * rbar, o1 = u.offset[1] * rbar;
+    const double gap = elem.gap(e) + du_n + o0 * bend[0] + o1 * bend[1];
+    elem.gap(e) = gap;
 
     // Shear force in the frame: components along t1 (and t2).
-    double fs[2] = {elem.shear(e, 0), Dim == 3 ? elem.shear(e, 1) : 0.0};
-    const double fs_start[2] = {fs[0], fs[1]};
-    const double step_local[2] = {dot(ds, t1), Dim == 3 ? dot(ds, t2) : 0.0};
-    fs[0] -= ks * area * step_local[0];
-    fs[1] -= ks * area * step_local[1];
+    const double step_local[2] = {du_t[0] - twist * o1, du_t[1] + twist * o0};
+    const double fs_start[2] = {elem.shear(e, 0), Dim == 3 ? elem.shear(e, 1) : 0.0};
+    double fs[2] = {fs_start[0] - ks * area * step_local[0], fs_start[1] - ks * area * step_local[1]};
+    const double fs_sq = fs[0] * fs[0] + fs[1] * fs[1];
 
+    bool bonded = elem.state(e) == kBonded;
     double fn;
-    if (elem.state(e) == kBonded) {
+    if (bonded) {
       fn = kn * area * gap;
-      const double sigma = fn / area;
-      const double tau = compat::sqrt(fs[0] * fs[0] + fs[1] * fs[1]) / area;
-      const double before = 0.5 * fn * fn / (kn * area) + 0.5 * (fs[0] * fs[0] + fs[1] * fs[1]) / (ks * area);
-      int crack = 0;
-      if (sigma > law.tensile_strength) {
-        crack = kTensionCrack;  // spec: tension is checked first
-        fn = 0.0;
-        fs[0] = fs[1] = 0.0;
-      } else if (tau > law.cohesion - sigma * law.tan_friction_angle) {
-        crack = kShearCrack;
-        fn = kn * area * compat::min(gap, 0.0);
-        const double limit = law.friction * compat::fabs(fn);
-        const double mag = compat::sqrt(fs[0] * fs[0] + fs[1] * fs[1]);
-        const double scale = mag > limit ? limit / mag : 1.0;
-        fs[0] *= scale;
-        fs[1] *= scale;
-      }
+      // Strength as forces on the element: tension first (spec), then Mohr-Coulomb |fs| > (c - sigma tan phi_b) A.
+      const double shear_limit = (law.cohesion - fn * inverse_area * law.tan_friction_angle) * area;
+      const int crack = fn > law.tensile_strength * area                             ? kTensionCrack
+                        : (shear_limit < 0.0 || fs_sq > shear_limit * shear_limit) ? kShearCrack
+                                                                                    : 0;
       if (crack) {
+        const double before = spring_energy(fn, fs, inverse_kn, inverse_ks, inverse_area);
+        if (crack == kTensionCrack) {
+          fn = 0.0;
+          fs[0] = fs[1] = 0.0;
+        } else {
+          fn = kn * area * compat::min(gap, 0.0);
+          const double limit = law.friction * compat::fabs(fn);
+          if (fs_sq > limit * limit) {
+            const double scale = limit / compat::sqrt(fs_sq);
+            fs[0] *= scale;
+            fs[1] *= scale;
+          }
+        }
+        bonded = false;
         elem.state(e) = kUnbonded;
-        const double after = 0.5 * fn * fn / (kn * area) + 0.5 * (fs[0] * fs[0] + fs[1] * fs[1]) / (ks * area);
-        out.lost.v[kBreakageLoss] += before - after;
+        out.lost.v[kBreakageLoss] += before - spring_energy(fn, fs, inverse_kn, inverse_ks, inverse_area);
         out.lost.v[kCracksFormed] += 1.0;
+        Vec<Dim> re = o0 * t1;
+        if constexpr (Dim == 3) re += o1 * t2;
         elem.on_crack(e, crack, g.point + re);
       }
     } else {
       fn = kn * area * compat::min(gap, 0.0);
       const double limit = law.friction * compat::fabs(fn);
-      const double mag = compat::sqrt(fs[0] * fs[0] + fs[1] * fs[1]);
-      if (mag > limit) {
-        const double scale = mag > 0.0 ? limit / mag : 0.0;
+      if (fs_sq > limit * limit) {
+        const double scale = limit / compat::sqrt(fs_sq);
         fs[0] *= scale;
         fs[1] *= scale;
       }
       // Slip loss: work done on the element's shear spring minus the change of its energy.
       const double work_in = -0.5 * ((fs_start[0] + fs[0]) * step_local[0] + (fs_start[1] + fs[1]) * step_local[1]);
-      const double stored_change = 0.5 * ((fs[0] * fs[0] + fs[1] * fs[1]) - (fs_start[0] * fs_start[0] + fs_start[1] * fs_start[1])) /
-                                   (ks * area);
+      const double stored_change = 0.5 * ((fs[0] * fs[0] + fs[1] * fs[1]) - (fs_start[0] * fs_start[0] + fs_start[1] * fs_start[1])) *
+                                   inverse_ks * inverse_area;
       out.lost.v[kSlipLoss] += work_in - stored_change;
     }
     elem.normal(e) = fn;
     elem.shear(e, 0) = fs[0];
     if constexpr (Dim == 3) elem.shear(e, 1) = fs[1];
 
-    const Vec<Dim> f = -fn * n + fs[0] * t1 + fs[1] * t2;
-    out.force_on_b += f;
-    element_moment += cross(re, f);
-    out.elastic_energy += 0.5 * fn * fn / (kn * area) + 0.5 * (fs[0] * fs[0] + fs[1] * fs[1]) / (ks * area);
-    if (elem.state(e) == kBonded || fn < 0.0) out.touching = true;
-    if (elem.state(e) == kBonded || gap <= 0.0) all_open = false;
-    if (elem.state(e) == kBonded) all_unbonded = false;
+    force_n -= fn;
+    force_t[0] += fs[0];
+    force_t[1] += fs[1];
+    moment_frame[0] -= o1 * fn;
+    moment_frame[1] += o0 * fn;
+    moment_frame[2] += o0 * fs[1] - o1 * fs[0];
+    out.elastic_energy += spring_energy(fn, fs, inverse_kn, inverse_ks, inverse_area);
+    if (bonded || fn < 0.0) out.touching = true;
+    if (bonded || gap <= 0.0) all_open = false;
+    if (bonded) all_unbonded = false;
+  }
+  Spin<Dim> element_moment;  // sum of re x f_e, on b
+  if constexpr (Dim == 3) {
+    out.force_on_b = force_n * n + force_t[0] * t1 + force_t[1] * t2;
+    element_moment = moment_frame[0] * t1 + moment_frame[1] * t2 + moment_frame[2] * n;
+  } else {
+    out.force_on_b = force_n * n + force_t[0] * t1;
+    element_moment = Spin<2>{{moment_frame[1]}};  // re x f = o0 fn about z
   }
   out.moment_on_b = cross(g.point - xb, out.force_on_b) + element_moment;
   out.moment_on_a = cross(g.point - xa, -out.force_on_b) - element_moment;
@@ -301,12 +354,12 @@ KOKKOS_INLINE_FUNCTION JointStep<Dim> flat_joint_step(const FlatJointLaw& law, c
   return out;
 }
 
-// The same for one joint on the host (tests): the sector table made on the spot.
+// The same for one joint on the host (tests): the element table made on the spot.
 template <int Dim, class Elements>
 JointStep<Dim> flat_joint_step(const FlatJointLaw& law, const Vec<Dim>& xa, const Spin<Dim>& wa, double ra,
                                const Vec<Dim>& xb, const Spin<Dim>& wb, double rb, const PairGeometry<Dim>& g,
                                double dt, Vec<Dim>& t1, const Elements& elem) {
-  return flat_joint_step<Dim>(law, sector_table(law), xa, wa, ra, xb, wb, rb, g, dt, t1, elem);
+  return flat_joint_step<Dim>(law, element_table(law), xa, wa, ra, xb, wb, rb, g, dt, t1, elem);
 }
 
 }  // namespace fjdem
@@ -316,8 +369,8 @@ namespace fjdem {
 // Element arrays of contact c, and the crack buffer, as flat_joint_step wants them.
 template <int Dim>
 struct ElementAccess {
-  FlatJointStore<Dim> j;
-  CrackBuffer<Dim> cracks;
+  const FlatJointStore<Dim>& j;  // references to the kernel's Views: nothing is copied per contact
+  const CrackBuffer<Dim>& cracks;
   int c, a, b;
   long step;
   double time;
@@ -347,8 +400,8 @@ DissipationSums compute_contacts_with_joints(const Particles<Dim>& p, const Cont
   auto x = p.x; auto v = p.v; auto omega = p.omega; auto radius = p.radius; auto mass = p.mass;
   auto first = s.first; auto second = s.second; auto shear = s.shear_force;
   auto force = s.force_on_second; auto m_first = s.moment_on_first; auto m_second = s.moment_on_second;
-  auto energy = s.elastic_energy; auto magnitude = s.force_magnitude; auto touching = s.touching;
-  const SectorTable table = sector_table(fj);  // unused in 2D
+  auto energy = s.elastic_energy; auto touching = s.touching;
+  const ElementTable table = element_table(fj);
   DissipationSums total;
   Kokkos::parallel_reduce("flat_joint_contacts", s.count, KOKKOS_LAMBDA(int c, DissipationSums& lost) {
     const int a = first(c), b = second(c);
@@ -371,7 +424,8 @@ DissipationSums compute_contacts_with_joints(const Particles<Dim>& p, const Cont
       touching(c) = out.touching ? 1 : 0;
       lost += out.lost;
       if (out.separated) joints.is_joint(c) = 0;  // spec: a fully broken, open joint is deleted
-      for (int k = 0; k < Dim; ++k) shear(c, k) = 0.0;
+      // The linear shear history of a joint stays at the zero its installation wrote, so that a
+      // deleted joint's contact starts without one.
     } else {
       Vec<Dim> fs = load<Dim>(shear, c);
       const auto f = linear_pair_force<Dim>(g, xa, radius(a), mass(a), xb, radius(b), mass(b), law, dt, fs);
@@ -388,7 +442,6 @@ DissipationSums compute_contacts_with_joints(const Particles<Dim>& p, const Cont
     store<Dim>(force, c, f_b);
     store<kSpinDim<Dim>>(m_first, c, m_a);
     store<kSpinDim<Dim>>(m_second, c, m_b);
-    magnitude(c) = norm(f_b);
   }, Kokkos::Sum<DissipationSums>(total));
   return total;
 }

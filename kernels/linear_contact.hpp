@@ -149,7 +149,7 @@ double compute_linear_contacts(const Particles<Dim>& p, const ContactStore<Dim>&
   auto x = p.x; auto v = p.v; auto omega = p.omega; auto radius = p.radius; auto mass = p.mass;
   auto first = s.first; auto second = s.second; auto shear = s.shear_force;
   auto force = s.force_on_second; auto m_first = s.moment_on_first; auto m_second = s.moment_on_second;
-  auto energy = s.elastic_energy; auto magnitude = s.force_magnitude; auto touching = s.touching;
+  auto energy = s.elastic_energy; auto touching = s.touching;
   double dissipated = 0.0;
   Kokkos::parallel_reduce("linear_contacts", s.count, KOKKOS_LAMBDA(int c, double& lost) {
     const int a = first(c), b = second(c);
@@ -163,7 +163,6 @@ double compute_linear_contacts(const Particles<Dim>& p, const ContactStore<Dim>&
     store<kSpinDim<Dim>>(m_first, c, f.moment_on_a);
     store<kSpinDim<Dim>>(m_second, c, f.moment_on_b);
     energy(c) = f.contact.elastic_energy;
-    magnitude(c) = norm(f.contact.on_b);
     touching(c) = f.contact.touching ? 1 : 0;
     lost += f.contact.dissipated;
   }, dissipated);

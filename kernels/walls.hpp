@@ -49,7 +49,9 @@ struct WallColumn {
 };
 
 // Per-particle wall sums of one step: value(i, slot, WallColumn), valid only where active(i, slot)
-// is 1. Most particles touch no wall, so their rows are neither written nor read again.
+// is 1. Most particles touch no wall, so their rows are neither written nor read again. An inactive
+// wall row also says that particle i holds no shear history against wall `slot`: whoever sets
+// the history (a checkpoint) sets the flags to 1.
 struct WallPartials {
   Kokkos::View<double***> value;
   Kokkos::View<unsigned char**> active;
@@ -102,8 +104,11 @@ void add_wall_forces(const Particles<Dim>& p, const WallSet<Dim>& walls, const C
       const auto g = wall_geometry<Dim>(walls.wall[w], xi, radius(i));
       ContactLaw wall_law = law;
       wall_law.friction = walls.wall[w].friction;
-      Vec<Dim> fs;
-      for (int k = 0; k < Dim; ++k) fs[k] = shear(i, w, k);
+      // A row left inactive by the step before holds no shear (apart, the spring let go), so its
+      // history is not read.
+      Vec<Dim> fs = Vec<Dim>::zero();
+      if (active(i, w))
+        for (int k = 0; k < Dim; ++k) fs[k] = shear(i, w, k);
       const Vec<Dim> fs_before = fs;
       const Vec<Dim> du = (vi + cross(wi, g.point - xi)) - g.wall_velocity;
       const double kn = wall_normal_stiffness<Dim>(radius(i), law);
