@@ -47,7 +47,10 @@ double half_kick(const Particles<Dim>& p, double dt, double alpha, bool drift) {
   auto fixed = p.fixed;
   const double h = 0.5 * dt;
   double damping_work = 0.0;
-  Kokkos::parallel_reduce("half_kick", p.count, KOKKOS_LAMBDA(int i, double& work) {
+  Kokkos::parallel_reduce("half_kick", p.count, KOKKOS_LAMBDA(int i, double& total) {
+    // Summed here and added once: the reduction's slot is in memory, so each addition to it waits
+    // for the one before.
+    double work = 0.0;
     for (int k = 0; k < Dim; ++k) {
       if (!(fixed(i) & kFixVelocity)) {
         const double fd = alpha > 0.0 ? local_damping(force(i, k), v(i, k), alpha) : 0.0;
@@ -57,13 +60,17 @@ double half_kick(const Particles<Dim>& p, double dt, double alpha, bool drift) {
       }
       if (drift) x(i, k) += dt * v(i, k);
     }
-    if (fixed(i) & kFixSpin) return;
+    if (fixed(i) & kFixSpin) {
+      total += work;
+      return;
+    }
     for (int k = 0; k < kSpinDim<Dim>; ++k) {
       const double md = alpha > 0.0 ? local_damping(moment(i, k), omega(i, k), alpha) : 0.0;
       const double w_old = omega(i, k);
       omega(i, k) += h * (moment(i, k) + md) / inertia(i);
       work += md * 0.5 * (w_old + omega(i, k)) * h;
     }
+    total += work;
   }, damping_work);
   return damping_work;
 }

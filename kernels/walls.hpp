@@ -102,6 +102,8 @@ void add_wall_forces(const Particles<Dim>& p, const WallSet<Dim>& walls, const C
     Spin<Dim> m_total = load<kSpinDim<Dim>>(moment, i);
     for (int w = 0; w < walls.count; ++w) {
       const auto g = wall_geometry<Dim>(walls.wall[w], xi, radius(i));
+      // Apart, with no history (an inactive row holds none): the law would return zeros.
+      if (g.gap >= 0.0 && !active(i, w)) continue;
       ContactLaw wall_law = law;
       wall_law.friction = walls.wall[w].friction;
       // A row left inactive by the step before holds no shear (apart, the spring let go), so its
