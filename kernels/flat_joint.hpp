@@ -90,7 +90,8 @@ KOKKOS_INLINE_FUNCTION UnitElement unit_element(const ElementTable& t, int e, in
 template <int Dim>
 KOKKOS_INLINE_FUNCTION void element_geometry(const FlatJointLaw& law, const ElementTable& table, int e, double rbar,
                                              double& area, double offset[2]) {
-  const UnitElement u = Dim == 2 ? unit_element<Dim>(table, e, 0, 0) : unit_element<Dim>(table, e, e / law.sectors, e % law.sectors);
+  const int ring = Dim == 2 ? 0 : e / law.sectors, sector = Dim == 2 ? 0 : e % law.sectors;
+  const UnitElement u = unit_element<Dim>(table, e, ring, sector);
   area = u.area * (Dim == 2 ? rbar : rbar * rbar);
   offset[0] = u.offset[0] * rbar;
   offset[1] = u.offset[1] * rbar;
