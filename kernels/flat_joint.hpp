@@ -195,6 +195,19 @@ KOKKOS_INLINE_FUNCTION double spring_energy(double fn, const double fs[2], doubl
   return 0.5 * (fn * fn * inverse_kn + (fs[0] * fs[0] + fs[1] * fs[1]) * inverse_ks) * inverse_area;
 }
 
+// The normal force of an unbonded element of normal stiffness kn_area (N/m) at `gap`: compression
+// only. Its shear force fs (|fs|^2 = fs_sq) is capped in place at friction x |normal force|.
+KOKKOS_INLINE_FUNCTION double frictional_element(double kn_area, double gap, double friction, double fs_sq, double fs[2]) {
+  const double fn = kn_area * compat::min(gap, 0.0);
+  const double limit = friction * compat::fabs(fn);
+  if (fs_sq > limit * limit) {
+    const double scale = limit / compat::sqrt(fs_sq);
+    fs[0] *= scale;
+    fs[1] *= scale;
+  }
+  return fn;
+}
+
 // Advances one flat joint by one step. Element arrays are accessed through `elem`, which offers
 // state(e), gap(e), normal(e), shear(e, k) and on_crack(e, type, position).
 //
@@ -296,13 +309,7 @@ KOKKOS_INLINE_FUNCTION JointStep<Dim> flat_joint_step(const FlatJointLaw& law, c
           fn = 0.0;
           fs[0] = fs[1] = 0.0;
         } else {
-          fn = kn * area * compat::min(gap, 0.0);
-          const double limit = law.friction * compat::fabs(fn);
-          if (fs_sq > limit * limit) {
-            const double scale = limit / compat::sqrt(fs_sq);
-            fs[0] *= scale;
-            fs[1] *= scale;
-          }
+          fn = frictional_element(kn * area, gap, law.friction, fs_sq, fs);
         }
         bonded = false;
         elem.state(e) = kUnbonded;
@@ -313,13 +320,7 @@ KOKKOS_INLINE_FUNCTION JointStep<Dim> flat_joint_step(const FlatJointLaw& law, c
         elem.on_crack(e, crack, g.point + re);
       }
     } else {
-      fn = kn * area * compat::min(gap, 0.0);
-      const double limit = law.friction * compat::fabs(fn);
-      if (fs_sq > limit * limit) {
-        const double scale = limit / compat::sqrt(fs_sq);
-        fs[0] *= scale;
-        fs[1] *= scale;
-      }
+      fn = frictional_element(kn * area, gap, law.friction, fs_sq, fs);
       // Slip loss: work done on the element's shear spring minus the change of its energy.
       const double work_in = -0.5 * ((fs_start[0] + fs[0]) * step_local[0] + (fs_start[1] + fs[1]) * step_local[1]);
       const double stored_change = 0.5 * ((fs[0] * fs[0] + fs[1] * fs[1]) - (fs_start[0] * fs_start[0] + fs_start[1] * fs_start[1])) *
