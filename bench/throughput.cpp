@@ -10,6 +10,9 @@
 // With --ae SCENE it instead measures the cost of acoustic emission: the scene is packed once,
 // then run to failure with acoustic_emission.enabled false and true, and the wall times compared.
 //   fjdem_bench_throughput --ae scenes/tests/small_bonded_2d.toml [--repeat N]
+// With --phases SCENE it splits the time of the scene's whole test by phase (the time loop's, and
+// acoustic emission, membrane, output), the scene packed once first and the test run fenced:
+//   fjdem_bench_throughput --phases scenes/tests/small_membrane_3d.toml [--set KEY=VALUE ...]
 #include <Kokkos_Core.hpp>
 #include <algorithm>
 #include <chrono>
@@ -163,6 +166,37 @@ int measure_acoustic_emission(const std::string& scene_path, int repeat) {
   return steps[0] == steps[1] ? 0 : 1;  // AE must not change the run
 }
 
+// The scene's test (packed once first, not timed) with every kernel fenced, its time split by
+// phase (bench/phase_timer.hpp); prints ms per step and the share of each phase.
+int measure_scene_phases(const std::string& scene_path, const std::vector<std::string>& overrides) {
+  const std::string folder = std::filesystem::temp_directory_path().string();
+  const std::string specimen = folder + "/fjdem_bench_phases_specimen.h5";
+  fjdem::RunOptions options;
+  options.quiet = true;
+  options.pack_only = true;
+  options.output = specimen;
+  fjdem::run_scene(fjdem::load_scene(scene_path, overrides), options);
+  options.pack_only = false;
+  options.output = folder + "/fjdem_bench_phases.h5";
+  std::vector<std::string> run_overrides = overrides;
+  run_overrides.push_back("specimen.load_from=\"" + specimen + "\"");
+  const fjdem::Scene scene = fjdem::load_scene(scene_path, run_overrides);
+  fjdem::bench::PhaseTimer timer;
+  timer.start();
+  const auto summary = fjdem::run_scene(scene, options);
+  timer.stop();
+  std::printf("backend %s, %d thread(s); %s", Kokkos::DefaultExecutionSpace::name(),
+              Kokkos::DefaultExecutionSpace().concurrency(), scene_path.c_str());
+  for (const auto& o : overrides) std::printf(" --set %s", o.c_str());
+  std::printf("\n%zu particles, %ld steps, %.3f s fenced (the whole test after packing)\n", summary.particles,
+              summary.steps, timer.wall_seconds());
+  std::printf("phase ms-per-step share\n");
+  for (const auto& [phase, seconds] : timer.phases())
+    std::printf("%s|%.4f|%.1f\n", phase.c_str(), 1e3 * seconds / std::max(1L, summary.steps),
+                100.0 * seconds / timer.wall_seconds());
+  return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -173,7 +207,8 @@ int main(int argc, char** argv) {
   std::string json_path = "bench_throughput.json";
   long steps = 200;
   std::vector<int> sizes = {10000, 100000};
-  std::string ae_scene;
+  std::string ae_scene, phases_scene;
+  std::vector<std::string> overrides;  // --set, for --phases
   int repeat = 1;
   std::vector<int> dims = {2, 3};
   std::vector<bool> kinds = {false, true};  // bonded?
@@ -181,6 +216,8 @@ int main(int argc, char** argv) {
   for (int a = 1; a < argc; ++a) {
     const std::string arg = argv[a];
     if (arg == "--ae" && a + 1 < argc) ae_scene = argv[++a];
+    else if (arg == "--phases" && a + 1 < argc) phases_scene = argv[++a];
+    else if (arg == "--set" && a + 1 < argc) overrides.push_back(argv[++a]);
     else if (arg == "--repeat" && a + 1 < argc) repeat = std::stoi(argv[++a]);
     else if (arg == "--json" && a + 1 < argc) json_path = argv[++a];
     else if (arg == "--steps" && a + 1 < argc) steps = std::stol(argv[++a]);
@@ -200,6 +237,7 @@ int main(int argc, char** argv) {
     }
   }
   if (!ae_scene.empty()) return measure_acoustic_emission(ae_scene, repeat);
+  if (!phases_scene.empty()) return measure_scene_phases(phases_scene, overrides);
   const std::string backend = Kokkos::DefaultExecutionSpace::name();
   const int threads = Kokkos::DefaultExecutionSpace().concurrency();
   std::vector<Result> results;

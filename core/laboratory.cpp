@@ -19,6 +19,7 @@
 #include "kernels/damage.hpp"
 #include "kernels/fabric.hpp"
 #include "packing.hpp"
+#include "profiling.hpp"
 #include "specimen.hpp"
 #include "xdmf.hpp"
 
@@ -247,6 +248,7 @@ class LaboratoryTest {
   // The state of the test into / from a checkpoint (docs/checkpoint.md); load_checkpoint follows
   // the construction from the same scene and specimen, and run() then goes on where it stopped.
   void write_checkpoint() {
+    const ProfilingRegion region(kOutputRegion);
     const auto begin = std::chrono::steady_clock::now();
     const auto sizes = out_->dataset_sizes();  // writes the rows so far: the file holds what is counted
     CheckpointWriter w(checkpoints_.path);
@@ -457,6 +459,7 @@ class LaboratoryTest {
   }
 
   void write_frame() {
+    const ProfilingRegion region(kOutputRegion);
     auto host = [](auto view) {
       auto h = Kokkos::create_mirror_view(view);
       Kokkos::deep_copy(h, view);
@@ -553,6 +556,7 @@ class LaboratoryTest {
 
   // One row of the time series; returns the measures.
   SpecimenMeasure sample() {
+    const ProfilingRegion region(kOutputRegion);
     drain_cracks();
     const auto m = measure();
     const auto e = sim_.energy();
@@ -580,6 +584,7 @@ class LaboratoryTest {
 
   // Finished acoustic-emission events (with `all`, the open ones too) into the ae_events table.
   void record_acoustic_emission(bool all) {
+    const ProfilingRegion region(kAeRegion);
     for (const auto& row : ae_->add(sim_.drain_ae_events(all))) out_->append_row("ae_events", row);
   }
 

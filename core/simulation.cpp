@@ -9,6 +9,7 @@
 #include "coupling/membrane_coupling.hpp"
 #include "errors.hpp"
 #include "kernels/integrate.hpp"
+#include "profiling.hpp"
 
 namespace fjdem {
 
@@ -355,7 +356,10 @@ void Simulation<Dim>::evaluate_forces(double dt) {
   const int slots = walls_.count + (membrane_ ? 1 : 0);
   if (slots == 0) return;
   if (walls_.count > 0) add_wall_forces(particles_, walls_, config_.law, dt, wall_shear_, wall_partials_);
-  if (membrane_) membrane_->add_forces(particles_, config_.law, dt, wall_partials_, walls_.count);
+  if (membrane_) {
+    const ProfilingRegion region(kMembraneRegion);
+    membrane_->add_forces(particles_, config_.law, dt, wall_partials_, walls_.count);
+  }
   const auto sums = sum_wall_partials(wall_partials_, wall_block_sums_, particles_.count, slots);
   using Col = WallColumn<Dim>;
   for (int w = 0; w < slots; ++w) {
@@ -413,7 +417,10 @@ void Simulation<Dim>::step() {
     after_rebuild();
     update_time_step();
   }
-  if (membrane_) membrane_->advance(particles_, walls_, dt, rebuilt);
+  if (membrane_) {
+    const ProfilingRegion region(kMembraneRegion);
+    membrane_->advance(particles_, walls_, dt, rebuilt);
+  }
   evaluate_forces(dt);
   if (ae_) {
     // The cracks of this step are still in the buffer (drains happen between steps).
