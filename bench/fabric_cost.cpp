@@ -15,6 +15,7 @@
 #include <random>
 #include <string>
 
+#include "bench/packed_scene.hpp"
 #include "core/laboratory.hpp"
 #include "core/simulation.hpp"
 #include "core/specimen.hpp"
@@ -86,21 +87,16 @@ void per_call(int target, long steps, int calls) {
 }
 
 int per_run(const std::string& scene_path, int repeat) {
-  const std::string folder = std::filesystem::temp_directory_path().string();
-  const std::string specimen = folder + "/fjdem_bench_fabric_specimen.h5";
+  const std::string load_specimen = fjdem::bench::pack_once(scene_path, {}, "fjdem_bench_fabric_specimen.h5");
   fjdem::RunOptions options;
   options.quiet = true;
-  options.pack_only = true;
-  options.output = specimen;
-  fjdem::run_scene(fjdem::load_scene(scene_path), options);
-  options.pack_only = false;
   double seconds[2] = {1e300, 1e300};
   long steps[2] = {0, 0};
   for (int r = 0; r < repeat; ++r)
     for (int on = 0; on < 2; ++on) {
-      const fjdem::Scene one = fjdem::load_scene(
-          scene_path, {"specimen.load_from=\"" + specimen + "\"", std::string("fabric.enabled=") + (on ? "true" : "false")});
-      options.output = folder + "/fjdem_bench_fabric_" + std::to_string(on) + ".h5";
+      const fjdem::Scene one =
+          fjdem::load_scene(scene_path, {load_specimen, std::string("fabric.enabled=") + (on ? "true" : "false")});
+      options.output = fjdem::bench::temporary_file("fjdem_bench_fabric_" + std::to_string(on) + ".h5");
       const auto summary = fjdem::run_scene(one, options);
       seconds[on] = std::min(seconds[on], summary.wall_seconds);
       steps[on] = summary.steps;

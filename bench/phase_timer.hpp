@@ -12,6 +12,8 @@
 #include <string>
 #include <vector>
 
+#include "core/profiling.hpp"
+
 namespace fjdem::bench {
 
 // The phase of a kernel label or region name (as kernels/, core/ and core/profiling.hpp name them).
@@ -26,9 +28,9 @@ inline std::string phase_of(const std::string& label) {
         "count_pairs", "fill_pairs", "sort_rows", "pair_first", "match_previous", "degree", "fill_gather",
         "shear_force", "fj_"}},
       {"checks", {"fault_scan", "escaped", "critical_time_step", "joint_counts", "bonded_elements"}},
-      {"acoustic emission", {"ae_", "fjdem AE"}},
-      {"membrane", {"membrane_", "fjdem membrane"}},
-      {"output", {"fjdem output"}},
+      {"acoustic emission", {"ae_", kAeRegion}},
+      {"membrane", {"membrane_", kMembraneRegion}},
+      {"output", {kOutputRegion}},
       {"allocation", {"Kokkos::View::initialization", "Kokkos::View::destruction", "Kokkos::ViewFill"}},
   };
   for (const auto& [phase, prefixes] : table)

@@ -28,6 +28,7 @@
 #include <vector>
 
 #include "bench/bandwidth.hpp"
+#include "bench/packed_scene.hpp"
 #include "bench/phase_timer.hpp"
 #include "core/laboratory.hpp"
 #include "core/scene.hpp"
@@ -135,22 +136,16 @@ std::vector<std::string> split_list(const std::string& text) {
 // specimen); the best of `repeat` runs each. Processor time (all threads) is the steadier measure
 // on a shared machine.
 int measure_acoustic_emission(const std::string& scene_path, int repeat) {
-  const std::string folder = std::filesystem::temp_directory_path().string();
-  const std::string specimen = folder + "/fjdem_bench_ae_specimen.h5";
-  const fjdem::Scene scene = fjdem::load_scene(scene_path);
+  const std::string load_specimen = fjdem::bench::pack_once(scene_path, {}, "fjdem_bench_ae_specimen.h5");
   fjdem::RunOptions options;
   options.quiet = true;
-  options.pack_only = true;
-  options.output = specimen;
-  fjdem::run_scene(scene, options);
-  options.pack_only = false;
   double seconds[2] = {1e300, 1e300}, cpu[2] = {1e300, 1e300};
   long steps[2] = {0, 0}, events = 0;
   for (int r = 0; r < repeat; ++r)
     for (int ae = 0; ae < 2; ++ae) {
-      const fjdem::Scene one = fjdem::load_scene(
-          scene_path, {"specimen.load_from=\"" + specimen + "\"", std::string("acoustic_emission.enabled=") + (ae ? "true" : "false")});
-      options.output = folder + "/fjdem_bench_ae_" + std::to_string(ae) + ".h5";
+      const fjdem::Scene one =
+          fjdem::load_scene(scene_path, {load_specimen, std::string("acoustic_emission.enabled=") + (ae ? "true" : "false")});
+      options.output = fjdem::bench::temporary_file("fjdem_bench_ae_" + std::to_string(ae) + ".h5");
       const std::clock_t start = std::clock();
       const auto summary = fjdem::run_scene(one, options);
       cpu[ae] = std::min(cpu[ae], static_cast<double>(std::clock() - start) / CLOCKS_PER_SEC);
@@ -169,17 +164,11 @@ int measure_acoustic_emission(const std::string& scene_path, int repeat) {
 // The scene's test (packed once first, not timed) with every kernel fenced, its time split by
 // phase (bench/phase_timer.hpp); prints ms per step and the share of each phase.
 int measure_scene_phases(const std::string& scene_path, const std::vector<std::string>& overrides) {
-  const std::string folder = std::filesystem::temp_directory_path().string();
-  const std::string specimen = folder + "/fjdem_bench_phases_specimen.h5";
+  std::vector<std::string> run_overrides = overrides;
+  run_overrides.push_back(fjdem::bench::pack_once(scene_path, overrides, "fjdem_bench_phases_specimen.h5"));
   fjdem::RunOptions options;
   options.quiet = true;
-  options.pack_only = true;
-  options.output = specimen;
-  fjdem::run_scene(fjdem::load_scene(scene_path, overrides), options);
-  options.pack_only = false;
-  options.output = folder + "/fjdem_bench_phases.h5";
-  std::vector<std::string> run_overrides = overrides;
-  run_overrides.push_back("specimen.load_from=\"" + specimen + "\"");
+  options.output = fjdem::bench::temporary_file("fjdem_bench_phases.h5");
   const fjdem::Scene scene = fjdem::load_scene(scene_path, run_overrides);
   fjdem::bench::PhaseTimer timer;
   timer.start();
