@@ -24,49 +24,86 @@ if(FJDEM_ENABLE_CUDA)
   kokkos_check(OPTIONS CUDA_LAMBDA)
 endif()
 
-file(GLOB FJDEM_CORE_SOURCES CONFIGURE_DEPENDS core/*.cpp coupling/*.cpp)
+# One library per layer; each links only the layers below it (README, Layout; the include
+# arrows are checked by scripts/check_layers.py, a test).
+function(fjdem_layer name)
+  file(GLOB sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${name}/*.cpp)
+  set(${name}_SOURCES ${sources} PARENT_SCOPE)
+endfunction()
+foreach(layer core kernels coupling io analysis lab calibrate)
+  fjdem_layer(${layer})
+endforeach()
+set(FJDEM_WARNINGS -Wall -Wextra)
+
+# core + kernels: data, the time loop and the device code (Kokkos).
+add_library(fjdem_core STATIC ${core_SOURCES} ${kernels_SOURCES})
+target_include_directories(fjdem_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(fjdem_core PUBLIC Kokkos::kokkos)
+target_compile_options(fjdem_core PRIVATE ${FJDEM_WARNINGS})
+
+# coupling: the FEM membrane (Eigen, host), its exchange with the particles, the virtual DIC.
+add_library(fjdem_coupling STATIC ${coupling_SOURCES})
+target_link_libraries(fjdem_coupling PUBLIC fjdem_core Eigen3::Eigen)
+# Eigen is host-only here: under nvcc it would mark its functions __host__ __device__ and warn on
+# every file that includes it.
+target_compile_definitions(fjdem_coupling PUBLIC EIGEN_NO_CUDA)
+target_compile_options(fjdem_coupling PRIVATE ${FJDEM_WARNINGS})
+
 # Sources that include toml++ are host code that must not include Kokkos: they are built without
 # Kokkos, so that a CUDA build compiles them with the host compiler (nvcc 13 cannot parse
 # toml++ 3.3's table.h). docs/gpu.md
-set(FJDEM_HOST_ONLY_SOURCES)
-foreach(source ${FJDEM_CORE_SOURCES})
-  file(STRINGS ${source} toml_include REGEX "#include <toml\\+\\+/")
-  if(toml_include)
-    list(APPEND FJDEM_HOST_ONLY_SOURCES ${source})
-  endif()
-endforeach()
-list(REMOVE_ITEM FJDEM_CORE_SOURCES ${FJDEM_HOST_ONLY_SOURCES})
-add_library(fjdem_host OBJECT ${FJDEM_HOST_ONLY_SOURCES})
-target_include_directories(fjdem_host PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(fjdem_host PRIVATE Eigen3::Eigen tomlplusplus::tomlplusplus)
-target_compile_definitions(fjdem_host PRIVATE FJDEM_VERSION="${PROJECT_VERSION}")
-target_compile_options(fjdem_host PRIVATE -Wall -Wextra)
-add_library(fjdem_core STATIC ${FJDEM_CORE_SOURCES} $<TARGET_OBJECTS:fjdem_host>)
-target_include_directories(fjdem_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${HDF5_INCLUDE_DIRS})
-target_link_libraries(fjdem_core PUBLIC Kokkos::kokkos Eigen3::Eigen tomlplusplus::tomlplusplus ${HDF5_C_LIBRARIES})
-target_compile_definitions(fjdem_core PUBLIC FJDEM_VERSION="${PROJECT_VERSION}" ${HDF5_DEFINITIONS})
-# Eigen is host-only here (coupling/): under nvcc it would mark its functions __host__ __device__
-# and warn on every file that includes it.
-target_compile_definitions(fjdem_core PUBLIC EIGEN_NO_CUDA)
-# `fjdem report` runs this script (core/export.cpp); FJDEM_REPORT_SCRIPT in the environment overrides it.
-set_property(SOURCE core/export.cpp APPEND PROPERTY COMPILE_DEFINITIONS
+function(fjdem_host_only target)
+  add_library(${target} OBJECT ${ARGN})
+  target_include_directories(${target} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${HDF5_INCLUDE_DIRS})
+  target_link_libraries(${target} PRIVATE Eigen3::Eigen tomlplusplus::tomlplusplus)
+  target_compile_definitions(${target} PRIVATE FJDEM_VERSION="${PROJECT_VERSION}" EIGEN_NO_CUDA)
+  target_compile_options(${target} PRIVATE ${FJDEM_WARNINGS})
+endfunction()
+
+# io: HDF5 output, XDMF, checkpoints, the scene parser (host only).
+set(FJDEM_SCENE_SOURCE ${CMAKE_CURRENT_SOURCE_DIR}/io/scene.cpp)
+list(REMOVE_ITEM io_SOURCES ${FJDEM_SCENE_SOURCE})
+fjdem_host_only(fjdem_scene ${FJDEM_SCENE_SOURCE})
+add_library(fjdem_io STATIC ${io_SOURCES} $<TARGET_OBJECTS:fjdem_scene>)
+target_include_directories(fjdem_io PUBLIC ${HDF5_INCLUDE_DIRS})
+target_link_libraries(fjdem_io PUBLIC fjdem_core tomlplusplus::tomlplusplus ${HDF5_C_LIBRARIES})
+target_compile_definitions(fjdem_io PUBLIC FJDEM_VERSION="${PROJECT_VERSION}" ${HDF5_DEFINITIONS})
+target_compile_options(fjdem_io PRIVATE ${FJDEM_WARNINGS})
+# `fjdem report` runs this script (io/export.cpp); FJDEM_REPORT_SCRIPT in the environment overrides it.
+set_property(SOURCE io/export.cpp APPEND PROPERTY COMPILE_DEFINITIONS
              FJDEM_REPORT_SCRIPT="${CMAKE_CURRENT_SOURCE_DIR}/scripts/report/report.py")
-target_compile_options(fjdem_core PRIVATE -Wall -Wextra)
+
+# analysis: host post-processing. No Kokkos: the library does not see its headers.
+add_library(fjdem_analysis STATIC ${analysis_SOURCES})
+target_include_directories(fjdem_analysis PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${HDF5_INCLUDE_DIRS})
+target_link_libraries(fjdem_analysis PUBLIC Eigen3::Eigen ${HDF5_C_LIBRARIES})
+target_compile_definitions(fjdem_analysis PUBLIC ${HDF5_DEFINITIONS} EIGEN_NO_CUDA)
+target_compile_options(fjdem_analysis PRIVATE ${FJDEM_WARNINGS})
+
+# lab: specimen, packing, the laboratory stages, run/series/restart, summary.
+add_library(fjdem_lab STATIC ${lab_SOURCES})
+target_link_libraries(fjdem_lab PUBLIC fjdem_analysis fjdem_io fjdem_coupling fjdem_core)
+target_compile_options(fjdem_lab PRIVATE ${FJDEM_WARNINGS})
+
+# calibrate: targets, solver, jobs (host only: it includes toml++); links the lab for the child runs.
+fjdem_host_only(fjdem_calibrate_objects ${calibrate_SOURCES})
+add_library(fjdem_calibrate STATIC $<TARGET_OBJECTS:fjdem_calibrate_objects>)
+target_link_libraries(fjdem_calibrate PUBLIC fjdem_lab)
 
 add_executable(fjdem apps/fjdem.cpp)
-target_link_libraries(fjdem PRIVATE fjdem_core CLI11::CLI11)
+target_link_libraries(fjdem PRIVATE fjdem_calibrate fjdem_lab CLI11::CLI11)
 
 if(FJDEM_BUILD_BENCH)
   add_executable(fjdem_bench_throughput bench/throughput.cpp)
-  target_link_libraries(fjdem_bench_throughput PRIVATE fjdem_core)
+  target_link_libraries(fjdem_bench_throughput PRIVATE fjdem_lab)
   add_executable(fjdem_bench_fabric bench/fabric_cost.cpp)
-  target_link_libraries(fjdem_bench_fabric PRIVATE fjdem_core)
+  target_link_libraries(fjdem_bench_fabric PRIVATE fjdem_lab)
   add_executable(fjdem_bench_bandwidth bench/bandwidth.cpp)
-  target_link_libraries(fjdem_bench_bandwidth PRIVATE fjdem_core)
+  target_link_libraries(fjdem_bench_bandwidth PRIVATE fjdem_lab)
   add_executable(fjdem_bench_membrane bench/membrane_cost.cpp)
-  target_link_libraries(fjdem_bench_membrane PRIVATE fjdem_core)
+  target_link_libraries(fjdem_bench_membrane PRIVATE fjdem_lab)
   add_executable(fjdem_bench_accuracy bench/accuracy.cpp)
-  target_link_libraries(fjdem_bench_accuracy PRIVATE fjdem_core)
+  target_link_libraries(fjdem_bench_accuracy PRIVATE fjdem_lab)
 endif()
 
 if(FJDEM_BUILD_TESTS)
@@ -76,7 +113,7 @@ if(FJDEM_BUILD_TESTS)
   include(Catch)
   file(GLOB_RECURSE FJDEM_TEST_SOURCES CONFIGURE_DEPENDS tests/*.cpp)
   add_executable(fjdem_tests ${FJDEM_TEST_SOURCES})
-  target_link_libraries(fjdem_tests PRIVATE fjdem_core Catch2::Catch2)
+  target_link_libraries(fjdem_tests PRIVATE fjdem_calibrate fjdem_lab Catch2::Catch2)
   target_compile_definitions(fjdem_tests PRIVATE FJDEM_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}"
                                                  FJDEM_BINARY="$<TARGET_FILE:fjdem>")
   if(FJDEM_SERIAL_REFERENCE)

@@ -6,14 +6,14 @@
 #include <iostream>
 #include <sstream>
 
-#include "core/bvalue.hpp"
-#include "core/calibration.hpp"
-#include "core/checkpoint.hpp"
+#include "analysis/bvalue.hpp"
+#include "calibrate/calibration.hpp"
+#include "io/checkpoint.hpp"
 #include "core/errors.hpp"
-#include "core/export.hpp"
-#include "core/laboratory.hpp"
-#include "core/packing.hpp"
-#include "core/scene.hpp"
+#include "io/export.hpp"
+#include "lab/laboratory.hpp"
+#include "lab/packing.hpp"
+#include "io/scene.hpp"
 
 namespace {
 

@@ -14,9 +14,9 @@
 #include <string>
 #include <vector>
 
-#include "core/packing.hpp"
+#include "lab/packing.hpp"
 #include "core/simulation.hpp"
-#include "core/specimen.hpp"
+#include "lab/specimen.hpp"
 
 namespace {
 

@@ -16,12 +16,23 @@
 #include <string>
 
 #include "bench/packed_scene.hpp"
-#include "core/laboratory.hpp"
+#include "lab/laboratory.hpp"
 #include "core/simulation.hpp"
-#include "core/specimen.hpp"
+#include "lab/specimen.hpp"
+#include "analysis/fabric.hpp"
 #include "kernels/fabric.hpp"
 
 namespace {
+
+// The measures of every class, as a run's fabric sample computes them.
+template <int Dim>
+std::array<fjdem::FabricMeasures, fjdem::kFabricClasses> measures_of(fjdem::ContactFabric<Dim>& fabric,
+                                                                      const fjdem::Simulation<Dim>& sim) {
+  const auto sums = fabric.sums(sim.particles(), sim.contacts(), sim.joints());
+  std::array<fjdem::FabricMeasures, fjdem::kFabricClasses> out;
+  for (int c = 0; c < fjdem::kFabricClasses; ++c) out[c] = fjdem::fabric_measures(sums[c], Dim, fabric.loading_axis());
+  return out;
+}
 
 double seconds_since(std::chrono::steady_clock::time_point start) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
@@ -65,7 +76,7 @@ void per_call(int target, long steps, int calls) {
   sim.install_flat_joints(how);
   sim.run(20);  // warm-up
   fjdem::ContactFabric<Dim> fabric(36, Dim - 1);
-  fabric.measures(sim.particles(), sim.contacts(), sim.joints());
+  measures_of(fabric, sim);
   fabric.rose(sim.particles(), sim.contacts(), sim.joints());
   // Interleaved rounds, best of each: the machine may be shared.
   double step = 1e300, row = 1e300, rose = 1e300;
@@ -75,7 +86,7 @@ void per_call(int target, long steps, int calls) {
     fjdem::compat::fence("bench steps");
     step = std::min(step, seconds_since(start) / steps);
     start = std::chrono::steady_clock::now();
-    for (int c = 0; c < calls; ++c) fabric.measures(sim.particles(), sim.contacts(), sim.joints());
+    for (int c = 0; c < calls; ++c) measures_of(fabric, sim);
     row = std::min(row, seconds_since(start) / calls);
     start = std::chrono::steady_clock::now();
     for (int c = 0; c < calls; ++c) fabric.rose(sim.particles(), sim.contacts(), sim.joints());

@@ -16,7 +16,7 @@
 #include <vector>
 
 #include "core/simulation.hpp"
-#include "core/specimen.hpp"
+#include "lab/specimen.hpp"
 #include "coupling/membrane_coupling.hpp"
 
 namespace {
@@ -107,16 +107,17 @@ Result measure(int target, long steps, bool bonded, int interval) {
   coupling.friction = 0.3;
   coupling.interval = interval;
   const auto mesh = fjdem::lateral_membrane_mesh<3>("cylinder", 2 * R, 2 * R, 2 * R, 5 * kRadius);
-  sim->attach_membrane(std::make_shared<fjdem::MembraneCoupling<3>>(fjdem::Membrane<3>(mesh, rubber), coupling));
+  auto membrane = std::make_shared<fjdem::MembraneCoupling<3>>(fjdem::Membrane<3>(mesh, rubber), coupling);
+  sim->attach_membrane(membrane);
   r.nodes = mesh.nodes();
   sim->run(20);
-  const auto before = sim->membrane()->counters();
+  const auto before = membrane->counters();
   fjdem::compat::fence("bench warm-up");
   const auto start = std::chrono::steady_clock::now();
   sim->run(steps);
   fjdem::compat::fence("bench");
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  const auto& after = sim->membrane()->counters();
+  const auto& after = membrane->counters();
   r.membrane_rate = steps / seconds;
   r.membrane_share = (after.seconds() - before.seconds()) / seconds;
   r.copies_per_step = static_cast<double>(after.uploads + after.downloads - before.uploads - before.downloads) / steps;

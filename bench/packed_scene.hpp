@@ -5,8 +5,8 @@
 #include <string>
 #include <vector>
 
-#include "core/laboratory.hpp"
-#include "core/scene.hpp"
+#include "lab/laboratory.hpp"
+#include "io/scene.hpp"
 
 namespace fjdem::bench {
 

@@ -30,10 +30,10 @@
 #include "bench/bandwidth.hpp"
 #include "bench/packed_scene.hpp"
 #include "bench/phase_timer.hpp"
-#include "core/laboratory.hpp"
-#include "core/scene.hpp"
+#include "lab/laboratory.hpp"
+#include "io/scene.hpp"
 #include "core/simulation.hpp"
-#include "core/specimen.hpp"
+#include "lab/specimen.hpp"
 
 namespace {
 

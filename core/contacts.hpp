@@ -7,7 +7,7 @@
 #include <Kokkos_Core.hpp>
 #include <string>
 
-#include "vec.hpp"
+#include "core/vec.hpp"
 
 namespace fjdem {
 

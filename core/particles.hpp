@@ -2,7 +2,7 @@
 #pragma once
 #include <Kokkos_Core.hpp>
 
-#include "vec.hpp"
+#include "core/vec.hpp"
 
 namespace fjdem {
 

@@ -1,15 +1,14 @@
-#include "simulation.hpp"
+#include "core/simulation.hpp"
 
 #include <algorithm>
 #include <cmath>
 #include <tuple>
 #include <sstream>
 
-#include "checkpoint.hpp"
-#include "coupling/membrane_coupling.hpp"
-#include "errors.hpp"
+#include "core/state_archive.hpp"
+#include "core/errors.hpp"
 #include "kernels/integrate.hpp"
-#include "profiling.hpp"
+#include "core/profiling.hpp"
 
 namespace fjdem {
 
@@ -236,7 +235,7 @@ void Simulation<Dim>::update_time_step() {
 }
 
 template <int Dim>
-void Simulation<Dim>::attach_membrane(std::shared_ptr<MembraneCoupling<Dim>> membrane) {
+void Simulation<Dim>::attach_membrane(std::shared_ptr<MembraneHook<Dim>> membrane) {
   if (walls_.count >= kMaxWalls)
     throw InputError("a membrane needs a free wall slot: at most " + std::to_string(kMaxWalls - 1) + " walls with it");
   membrane_ = std::move(membrane);
@@ -537,7 +536,7 @@ void visit_energy(Energy& e, Visit&& visit) {
 }
 
 template <int Dim>
-void save_loads(CheckpointWriter& w, const std::vector<WallLoad<Dim>>& loads) {
+void save_loads(StateWriter& w, const std::vector<WallLoad<Dim>>& loads) {
   std::vector<double> force, normal_force, stiffness, elastic, power;
   for (const auto& l : loads) {
     for (int k = 0; k < Dim; ++k) force.push_back(l.force[k]);
@@ -554,7 +553,7 @@ void save_loads(CheckpointWriter& w, const std::vector<WallLoad<Dim>>& loads) {
 }
 
 template <int Dim>
-void load_loads(CheckpointReader& r, std::vector<WallLoad<Dim>>& loads) {
+void load_loads(StateReader& r, std::vector<WallLoad<Dim>>& loads) {
   const auto force = r.vector<double>("force"), normal_force = r.vector<double>("normal_force");
   const auto stiffness = r.vector<double>("stiffness"), elastic = r.vector<double>("elastic");
   const auto power = r.vector<double>("power");
@@ -574,7 +573,7 @@ void load_loads(CheckpointReader& r, std::vector<WallLoad<Dim>>& loads) {
 }  // namespace
 
 template <int Dim>
-void Simulation<Dim>::save_state(CheckpointWriter& w) const {
+void Simulation<Dim>::save_state(StateWriter& w) const {
   w.value("dimension", Dim);
   w.value("step", step_);
   w.value("time", time_);
@@ -694,7 +693,7 @@ void Simulation<Dim>::save_state(CheckpointWriter& w) const {
 }
 
 template <int Dim>
-void Simulation<Dim>::load_state(CheckpointReader& r) {
+void Simulation<Dim>::load_state(StateReader& r) {
   if (r.integer("dimension") != Dim) r.fail("written by a " + std::to_string(r.integer("dimension")) + "D run");
   step_ = r.integer("step");
   time_ = r.real("time");

@@ -7,20 +7,19 @@
 #include <string>
 #include <vector>
 
-#include "contacts.hpp"
+#include "core/contacts.hpp"
+#include "core/membrane_hook.hpp"
+#include "core/particles.hpp"
 #include "kernels/acoustic_emission.hpp"
 #include "kernels/flat_joint.hpp"
 #include "kernels/linear_contact.hpp"
 #include "kernels/neighbor_search.hpp"
 #include "kernels/walls.hpp"
-#include "particles.hpp"
 
 namespace fjdem {
 
-template <int Dim>
-class MembraneCoupling;  // coupling/membrane_coupling.hpp
-class CheckpointWriter;  // core/checkpoint.hpp
-class CheckpointReader;
+class StateWriter;  // core/state_archive.hpp
+class StateReader;
 
 struct SimulationConfig {
   ContactLaw law;                 // unbonded contacts (particles and walls)
@@ -116,11 +115,12 @@ class Simulation {
   WallSet<Dim>& walls() { return walls_; }
   const WallSet<Dim>& walls() const { return walls_; }
   const std::vector<WallLoad<Dim>>& wall_loads() const { return wall_loads_; }
-  // The FEM membrane around the specimen (coupling/membrane_coupling.hpp), when attached: its
-  // facets act on the particles like a wall (their sums in membrane_load(); its work, elastic
-  // energy and losses join wall_work, elastic and slip_and_viscous of the energy balance).
-  void attach_membrane(std::shared_ptr<MembraneCoupling<Dim>> membrane);
-  MembraneCoupling<Dim>* membrane() const { return membrane_.get(); }
+  // A membrane around the specimen (core/membrane_hook.hpp; the FEM one is
+  // coupling/membrane_coupling.hpp), when attached: its facets act on the particles like a wall
+  // (their sums in membrane_load(); its work, elastic energy and losses join wall_work, elastic
+  // and slip_and_viscous of the energy balance).
+  void attach_membrane(std::shared_ptr<MembraneHook<Dim>> membrane);
+  bool has_membrane() const { return membrane_ != nullptr; }
   const WallLoad<Dim>& membrane_load() const { return membrane_load_; }
   const ContactStore<Dim>& contacts() const { return contacts_; }
   // Flat-joint state per contact (empty Views when flat joints are off).
@@ -159,8 +159,8 @@ class Simulation {
 
   // The whole state of the time loop into / from a checkpoint (core/checkpoint.hpp, layout in
   // docs/checkpoint.md). load_state needs a simulation built from the same scene and specimen.
-  void save_state(CheckpointWriter& w) const;
-  void load_state(CheckpointReader& r);
+  void save_state(StateWriter& w) const;
+  void load_state(StateReader& r);
 
   // NaN/Inf in the particle state, escaped particles, kinetic-energy blow-up: throws a
   // RuntimeError naming the particle, the step and the quantity. (Public only because nvcc does
@@ -181,7 +181,7 @@ class Simulation {
   Kokkos::View<double***> wall_shear_, wall_block_sums_;
   WallPartials wall_partials_;
   std::vector<WallLoad<Dim>> wall_loads_;
-  std::shared_ptr<MembraneCoupling<Dim>> membrane_;  // null unless attach_membrane
+  std::shared_ptr<MembraneHook<Dim>> membrane_;  // null unless attach_membrane
   WallLoad<Dim> membrane_load_;
   FlatJointStore<Dim> joints_;
   CrackBuffer<Dim> cracks_;

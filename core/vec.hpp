@@ -1,7 +1,7 @@
 // Small fixed-size vectors for per-particle and per-contact physics. A rotation (angular
 // velocity, moment) has 1 component in 2D (about z) and 3 in 3D: Spin<Dim>.
 #pragma once
-#include "compat.hpp"
+#include "core/compat.hpp"
 
 namespace fjdem {
 

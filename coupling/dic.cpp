@@ -1,12 +1,12 @@
-#include "dic.hpp"
+#include "coupling/dic.hpp"
 
 #include <algorithm>
 #include <cmath>
 
-#include "core/checkpoint.hpp"
+#include "core/state_archive.hpp"
 #include "core/errors.hpp"
-#include "membrane.hpp"
-#include "membrane_coupling.hpp"
+#include "coupling/membrane.hpp"
+#include "coupling/membrane_coupling.hpp"
 
 namespace fjdem {
 
@@ -167,56 +167,11 @@ DicWindow dic_window(const DicSurface& s, const std::vector<Eigen::Vector3d>& pa
   return w;
 }
 
-namespace {
-
-// S at axial strain e, linearly between the samples around it (the series grows in strain).
-double deviation_at(const std::vector<DicSample>& series, double e) {
-  if (e <= series.front().axial_strain) return series.front().deviation;
-  for (std::size_t k = 1; k < series.size(); ++k)
-    if (e <= series[k].axial_strain) {
-      const auto& a = series[k - 1];
-      const auto& b = series[k];
-      const double span = b.axial_strain - a.axial_strain;
-      return span > 0 ? a.deviation + (b.deviation - a.deviation) * (e - a.axial_strain) / span : b.deviation;
-    }
-  return series.back().deviation;
-}
-
-}  // namespace
-
-std::vector<DicStageCheck> check_stages_against_dic(const CurveAnalysis& curve, const std::vector<DicSample>& series) {
-  std::vector<DicStageCheck> out;
-  if (!curve.valid || series.size() < 2) return out;
-  for (const auto& stage : curve.stages) {
-    DicStageCheck c;
-    c.name = stage.name;
-    c.strain_from = stage.strain_from;
-    c.strain_to = stage.strain_to;
-    c.deviation_from = deviation_at(series, stage.strain_from);
-    c.deviation_to = deviation_at(series, stage.strain_to);
-    const double span = c.strain_to - c.strain_from;
-    if (span > 0) {
-      c.growth_rate = (c.deviation_to - c.deviation_from) / span;
-      if (c.deviation_from > 0 && c.deviation_to > 0) c.log_growth_rate = std::log(c.deviation_to / c.deviation_from) / span;
-    }
-    double best = 1e300;
-    for (std::size_t k = 0; k < series.size(); ++k)
-      if (std::fabs(series[k].axial_strain - c.strain_to) < best) {
-        best = std::fabs(series[k].axial_strain - c.strain_to);
-        c.sample_to = static_cast<int>(k);
-      }
-    out.push_back(c);
-  }
-  return out;
-}
-
 template <int Dim>
-VirtualDic<Dim>::VirtualDic(const DicParams& params, const SpecimenData& sp, const MembraneCoupling<Dim>* membrane)
-    : scalar_(dic_scalar_named(params.scalar)) {
-  double mean_radius = 0.0;
-  for (double r : sp.radius) mean_radius += r / sp.radius.size();
-  const double spacing = params.spacing > 0 ? params.spacing : 6.0 * mean_radius;
-  window_ = params.window > 0 ? params.window : spacing;
+VirtualDic<Dim>::VirtualDic(const DicConfig& sp, const MembraneCoupling<Dim>* membrane)
+    : scalar_(dic_scalar_named(sp.scalar)) {
+  const double spacing = sp.spacing > 0 ? sp.spacing : 6.0 * sp.mean_radius;
+  window_ = sp.window > 0 ? sp.window : spacing;
   if constexpr (Dim == 3) {
     if (membrane != nullptr) {
       membrane_ = membrane;
@@ -298,13 +253,13 @@ DicField VirtualDic<Dim>::evaluate(const Particles<Dim>& p) {
 
 namespace {
 
-void save_points(CheckpointWriter& w, const std::string& name, const std::vector<Eigen::Vector3d>& points) {
+void save_points(StateWriter& w, const std::string& name, const std::vector<Eigen::Vector3d>& points) {
   std::vector<double> flat;
   for (const auto& p : points) flat.insert(flat.end(), p.data(), p.data() + 3);
   w.vector(name, flat);
 }
 
-std::vector<Eigen::Vector3d> load_points(const CheckpointReader& r, const std::string& name) {
+std::vector<Eigen::Vector3d> load_points(const StateReader& r, const std::string& name) {
   const auto flat = r.vector<double>(name);
   if (flat.size() % 3 != 0) r.fail(name + " holds " + std::to_string(flat.size()) + " values, not triples");
   std::vector<Eigen::Vector3d> points(flat.size() / 3);
@@ -315,7 +270,7 @@ std::vector<Eigen::Vector3d> load_points(const CheckpointReader& r, const std::s
 }  // namespace
 
 template <int Dim>
-void VirtualDic<Dim>::save_checkpoint(CheckpointWriter& w) const {
+void VirtualDic<Dim>::save_checkpoint(StateWriter& w) const {
   save_points(w, "reference", surface_.reference);
   save_points(w, "horizontal", surface_.horizontal);
   save_points(w, "current", current_);
@@ -327,7 +282,7 @@ void VirtualDic<Dim>::save_checkpoint(CheckpointWriter& w) const {
 }
 
 template <int Dim>
-void VirtualDic<Dim>::load_checkpoint(CheckpointReader& r) {
+void VirtualDic<Dim>::load_checkpoint(StateReader& r) {
   const std::size_t points = surface_.reference.size();
   surface_.reference = load_points(r, "reference");
   surface_.horizontal = load_points(r, "horizontal");

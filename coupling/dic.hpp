@@ -12,18 +12,14 @@
 #include <string>
 #include <vector>
 
-#include "core/analysis.hpp"
 #include "core/particles.hpp"
-#include "core/output.hpp"
-#include "core/scene.hpp"
-#include "membrane_summary.hpp"
 
 namespace fjdem {
 
 template <int Dim>
 class MembraneCoupling;
-class CheckpointWriter;
-class CheckpointReader;
+class StateWriter;  // core/state_archive.hpp
+class StateReader;
 
 enum class DicScalar { kAxial, kHoop, kMaxShear, kEquivalent };
 // "axial" | "hoop" | "lateral" (the same component as hoop) | "max_shear" | "equivalent".
@@ -75,12 +71,16 @@ struct DicWindow {
 };
 DicWindow dic_window(const DicSurface& surface, const std::vector<Eigen::Vector3d>& particles, double window);
 
-// One row of the S series; the stages are cross-checked against the series.
-struct DicSample {
-  double axial_strain = 0;
-  double deviation = 0;  // S
+// What a virtual DIC measures and where: the scalar, the grid and the windows, and the specimen's
+// container that a grid covers when there is no membrane.
+struct DicConfig {
+  std::string scalar = "max_shear";  // see dic_scalar_named
+  double spacing = 0.0;              // m, grid spacing; 0 = 6 mean radii
+  double window = 0.0;               // m, window radius around a point; 0 = the spacing
+  std::string shape;                 // the container: "box" (2D), "cylinder" or "prism" (3D)
+  double width = 0, depth = 0, height = 0;  // m
+  double mean_radius = 0;            // m, of the particles
 };
-std::vector<DicStageCheck> check_stages_against_dic(const CurveAnalysis& curve, const std::vector<DicSample>& series);
 
 // The virtual DIC of a laboratory test: its points, the reference, evaluations.
 template <int Dim>
@@ -88,7 +88,7 @@ class VirtualDic {
  public:
   // On the membrane's nodes when `membrane` is given in 3D, else on a grid over the specimen
   // (its container's size; spacing 0 = 6 mean radii, window 0 = the spacing).
-  VirtualDic(const DicParams& params, const SpecimenData& specimen, const MembraneCoupling<Dim>* membrane);
+  VirtualDic(const DicConfig& config, const MembraneCoupling<Dim>* membrane);
   // The reference: the start of axial loading.
   void set_reference(const Particles<Dim>& p);
   DicField evaluate(const Particles<Dim>& p);
@@ -99,8 +99,8 @@ class VirtualDic {
   const std::vector<Eigen::Vector3d>& current() const { return current_; }
   long particle_copies() const { return particle_copies_; }  // device->host copies of x
   // The reference, the windows and the last evaluation (core/checkpoint.hpp).
-  void save_checkpoint(CheckpointWriter& w) const;
-  void load_checkpoint(CheckpointReader& r);
+  void save_checkpoint(StateWriter& w) const;
+  void load_checkpoint(StateReader& r);
 
  private:
   std::vector<Eigen::Vector3d> particle_positions(const Particles<Dim>& p);

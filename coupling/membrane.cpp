@@ -1,9 +1,9 @@
-#include "membrane.hpp"
+#include "coupling/membrane.hpp"
 
 #include <algorithm>
 #include <cmath>
 
-#include "core/checkpoint.hpp"
+#include "core/state_archive.hpp"
 #include "core/errors.hpp"
 
 namespace fjdem {
@@ -393,7 +393,7 @@ long Membrane<Dim>::relax(const Points& external, double tolerance, long max_ste
 }
 
 template <int Dim>
-void Membrane<Dim>::save_checkpoint(CheckpointWriter& w) const {
+void Membrane<Dim>::save_checkpoint(StateWriter& w) const {
   w.values("x", x_.data(), x_.size());
   w.values("v", v_.data(), v_.size());
   w.values("mass", mass_.data(), mass_.size());
@@ -402,7 +402,7 @@ void Membrane<Dim>::save_checkpoint(CheckpointWriter& w) const {
 }
 
 template <int Dim>
-void Membrane<Dim>::load_checkpoint(CheckpointReader& r) {
+void Membrane<Dim>::load_checkpoint(StateReader& r) {
   r.values_into("x", x_.data(), x_.size());
   r.values_into("v", v_.data(), v_.size());
   r.values_into("mass", mass_.data(), mass_.size());

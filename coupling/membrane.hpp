@@ -12,8 +12,8 @@
 
 namespace fjdem {
 
-class CheckpointWriter;
-class CheckpointReader;
+class StateWriter;  // core/state_archive.hpp
+class StateReader;
 
 struct MembraneMaterial {
   double thickness = 0.5e-3;  // tm, m
@@ -119,8 +119,8 @@ class Membrane {
 
   // The nodal state, the masses as raised, the pressure and the damping (core/checkpoint.hpp);
   // loading needs a membrane built from the same mesh.
-  void save_checkpoint(CheckpointWriter& w) const;
-  void load_checkpoint(CheckpointReader& r);
+  void save_checkpoint(StateWriter& w) const;
+  void load_checkpoint(StateReader& r);
 
  private:
   // Reference data of one element: volume (A0 tm, or L0 tm), shape-function gradients in the

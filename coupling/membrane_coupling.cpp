@@ -1,11 +1,11 @@
-#include "membrane_coupling.hpp"
+#include "coupling/membrane_coupling.hpp"
 
 #include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <map>
 
-#include "core/checkpoint.hpp"
+#include "core/state_archive.hpp"
 #include "core/compat.hpp"
 #include "core/errors.hpp"
 
@@ -250,7 +250,7 @@ void MembraneCoupling<Dim>::set_time_step(double dt, const ContactLaw& law) {
 }
 
 template <int Dim>
-void MembraneCoupling<Dim>::save_checkpoint(CheckpointWriter& w) const {
+void MembraneCoupling<Dim>::save_checkpoint(StateWriter& w) const {
   {
     auto g = w.group("fem");
     membrane_.save_checkpoint(w);
@@ -276,7 +276,7 @@ void MembraneCoupling<Dim>::save_checkpoint(CheckpointWriter& w) const {
 }
 
 template <int Dim>
-void MembraneCoupling<Dim>::load_checkpoint(CheckpointReader& r) {
+void MembraneCoupling<Dim>::load_checkpoint(StateReader& r) {
   {
     auto g = r.group("fem");
     membrane_.load_checkpoint(r);
@@ -331,27 +331,7 @@ double MembraneCoupling<Dim>::lateral_area() const {
   return sum;
 }
 
-template <int Dim>
-SpecimenMeasure measure_with_membrane(const WallSet<Dim>& walls, const std::vector<WallLoad<Dim>>& loads,
-                                      const WallLoad<Dim>& membrane_load, const MembraneCoupling<Dim>& membrane) {
-  constexpr int axis = Dim - 1;
-  SpecimenMeasure m;
-  m.height = walls.wall[kTopPlaten].point[axis] - walls.wall[kBottomPlaten].point[axis];
-  const double section = membrane.cross_section();  // 2D: the width, unit thickness
-  m.lateral_size = Dim == 2 ? section : 2.0 * std::sqrt(section / kPi);
-  m.volume = section * m.height;
-  if (loads.size() >= 2)
-    m.axial_stress = 0.5 * (loads[kBottomPlaten].normal_force + loads[kTopPlaten].normal_force) / section;
-  const double area = membrane.lateral_area();
-  m.lateral_stress = area > 0 ? membrane_load.normal_force / area : 0.0;
-  return m;
-}
-
 template class MembraneCoupling<2>;
 template class MembraneCoupling<3>;
-template SpecimenMeasure measure_with_membrane<2>(const WallSet<2>&, const std::vector<WallLoad<2>>&,
-                                                  const WallLoad<2>&, const MembraneCoupling<2>&);
-template SpecimenMeasure measure_with_membrane<3>(const WallSet<3>&, const std::vector<WallLoad<3>>&,
-                                                  const WallLoad<3>&, const MembraneCoupling<3>&);
 
 }  // namespace fjdem

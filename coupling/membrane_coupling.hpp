@@ -12,12 +12,12 @@
 #include <vector>
 
 #include "core/contacts.hpp"
+#include "core/membrane_hook.hpp"
 #include "core/particles.hpp"
-#include "core/specimen.hpp"
 #include "kernels/membrane_contact.hpp"
 #include "kernels/walls.hpp"
-#include "membrane.hpp"
-#include "membrane_summary.hpp"
+#include "coupling/membrane.hpp"
+#include "coupling/membrane_counters.hpp"
 
 namespace fjdem {
 
@@ -29,7 +29,7 @@ struct MembraneCouplingConfig {
 };
 
 template <int Dim>
-class MembraneCoupling {
+class MembraneCoupling final : public MembraneHook<Dim> {
  public:
   using Points = typename Membrane<Dim>::Points;
 
@@ -37,16 +37,16 @@ class MembraneCoupling {
 
   // Called by Simulation, in this order within a step: advance, add_forces.
   // First candidate lists; nodal forces are gathered at the next add_forces.
-  void attach(const Particles<Dim>& p, double skin);
-  void advance(const Particles<Dim>& p, const WallSet<Dim>& walls, double dt, bool particles_rebuilt);
+  void attach(const Particles<Dim>& p, double skin) override;
+  void advance(const Particles<Dim>& p, const WallSet<Dim>& walls, double dt, bool particles_rebuilt) override;
   void add_forces(const Particles<Dim>& p, const ContactLaw& law, double dt, const WallPartials& partials,
-                  int slot);
+                  int slot) override;
   // The critical step of the particles near the membrane (kernels/membrane_contact.hpp).
   double particle_critical_time_step(const Particles<Dim>& p, const ContactStore<Dim>& s, const WallSet<Dim>& walls,
-                                     const ContactLaw& law, double reach) const;
+                                     const ContactLaw& law, double reach) const override;
   // Node masses raised so that a node on its particle contacts is stable over a coupling step
   // of interval x dt, and the damping coefficient that goes with them.
-  void set_time_step(double dt, const ContactLaw& law);
+  void set_time_step(double dt, const ContactLaw& law) override;
 
   Membrane<Dim>& membrane() { return membrane_; }
   const Membrane<Dim>& membrane() const { return membrane_; }
@@ -58,8 +58,8 @@ class MembraneCoupling {
 
   // The FEM state, the device candidate lists with their shear history, and the exchange's own
   // state (core/checkpoint.hpp); loading follows attach() on the same specimen.
-  void save_checkpoint(CheckpointWriter& w) const;
-  void load_checkpoint(CheckpointReader& r);
+  void save_checkpoint(StateWriter& w) const override;
+  void load_checkpoint(StateReader& r) override;
 
   // Mean over the node rows of the enclosed cross-section (3D, m^2) or of the width (2D, m).
   double cross_section() const;
@@ -87,10 +87,6 @@ class MembraneCoupling {
 // The specimen's measures when the membrane holds its lateral surface: height from the platens,
 // area from the membrane's cross-section, axial stress on the platens, lateral stress the mean
 // pressure of the membrane on the particles (normal contact force / membrane area).
-template <int Dim>
-SpecimenMeasure measure_with_membrane(const WallSet<Dim>& walls, const std::vector<WallLoad<Dim>>& loads,
-                                      const WallLoad<Dim>& membrane_load, const MembraneCoupling<Dim>& membrane);
-
 extern template class MembraneCoupling<2>;
 extern template class MembraneCoupling<3>;
 

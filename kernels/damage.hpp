@@ -7,7 +7,7 @@
 #include <cstdint>
 
 #include "core/contacts.hpp"
-#include "flat_joint.hpp"
+#include "kernels/flat_joint.hpp"
 
 namespace fjdem {
 

@@ -18,9 +18,9 @@
 
 #include "core/compat.hpp"
 #include "core/contacts.hpp"
-#include "core/fabric.hpp"
+#include "core/fabric_sums.hpp"
 #include "core/particles.hpp"
-#include "flat_joint.hpp"
+#include "kernels/flat_joint.hpp"
 
 namespace fjdem {
 
@@ -191,14 +191,6 @@ class ContactFabric {
     }
     out[kAllContacts] = out[kBondedContacts];
     out[kAllContacts] += out[kUnbondedContacts];
-    return out;
-  }
-
-  std::array<FabricMeasures, kFabricClasses> measures(const Particles<Dim>& p, const ContactStore<Dim>& s,
-                                                      const FlatJointStore<Dim>& j) {
-    const auto all = sums(p, s, j);
-    std::array<FabricMeasures, kFabricClasses> out;
-    for (int c = 0; c < kFabricClasses; ++c) out[c] = fabric_measures(all[c], Dim, loading_axis_);
     return out;
   }
 

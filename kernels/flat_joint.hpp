@@ -18,7 +18,7 @@
 #include "core/compat.hpp"
 #include "core/contacts.hpp"
 #include "core/particles.hpp"
-#include "linear_contact.hpp"
+#include "kernels/linear_contact.hpp"
 
 namespace fjdem {
 

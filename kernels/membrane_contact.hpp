@@ -13,9 +13,9 @@
 #include "core/contacts.hpp"
 #include "core/errors.hpp"
 #include "core/particles.hpp"
-#include "linear_contact.hpp"
-#include "neighbor_search.hpp"
-#include "walls.hpp"
+#include "kernels/linear_contact.hpp"
+#include "kernels/neighbor_search.hpp"
+#include "kernels/walls.hpp"
 
 namespace fjdem {
 

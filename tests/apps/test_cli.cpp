@@ -11,7 +11,7 @@
 #include <sstream>
 #include <string>
 
-#include "core/calibration.hpp"
+#include "calibrate/calibration.hpp"
 #include "tests/support.hpp"
 
 namespace fs = std::filesystem;

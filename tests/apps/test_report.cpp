@@ -6,7 +6,7 @@
 #include <fstream>
 #include <sstream>
 
-#include "../support.hpp"
+#include "tests/support.hpp"
 
 namespace {
 

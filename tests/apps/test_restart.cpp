@@ -18,7 +18,7 @@
 #include <string>
 #include <thread>
 
-#include "core/checkpoint.hpp"
+#include "io/checkpoint.hpp"
 #include "tests/support.hpp"
 
 namespace fs = std::filesystem;

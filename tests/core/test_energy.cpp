@@ -3,9 +3,9 @@
 #include <cmath>
 #include <random>
 
-#include "core/packing.hpp"
+#include "lab/packing.hpp"
 #include "core/simulation.hpp"
-#include "core/specimen.hpp"
+#include "lab/specimen.hpp"
 
 using namespace fjdem;
 

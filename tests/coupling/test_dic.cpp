@@ -4,6 +4,7 @@
 #include <cmath>
 #include <random>
 
+#include "analysis/dic_stages.hpp"
 #include "coupling/dic.hpp"
 #include "tests/support.hpp"
 
@@ -70,16 +71,14 @@ TEST_CASE("the virtual DIC of a homogeneously deformed particle cloud measures t
     v.push_back({0.0, 0.0, 0.0});
   }
   auto p = testing::make_particles<2>(x, v, 0.4e-3);
-  DicParams params;
-  params.enabled = true;
-  params.scalar = "equivalent";
-  params.spacing = 5e-3;
-  SpecimenData specimen;
-  specimen.shape = "rectangle";
-  specimen.width = 0.05;
-  specimen.height = 0.1;
-  specimen.radius.assign(3000, 0.4e-3);
-  VirtualDic<2> dic(params, specimen, nullptr);
+  DicConfig config;
+  config.scalar = "equivalent";
+  config.spacing = 5e-3;
+  config.shape = "rectangle";
+  config.width = 0.05;
+  config.height = 0.1;
+  config.mean_radius = 0.4e-3;
+  VirtualDic<2> dic(config, nullptr);
   dic.set_reference(p);
   // x' = A x in the plane (the face's (x, z) is the particles' (x, y)).
   const Eigen::Matrix3d A = in_plane_map();

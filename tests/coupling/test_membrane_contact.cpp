@@ -86,12 +86,13 @@ TEST_CASE("the facet forces on the particles are minus the nodal forces on the m
   MembraneMaterial rubber;
   MembraneCouplingConfig coupling;
   coupling.friction = 0.5;
-  sim.attach_membrane(std::make_shared<MembraneCoupling<3>>(drum(0.012, 6, rubber, 0.05), coupling));
+  auto membrane = std::make_shared<MembraneCoupling<3>>(drum(0.012, 6, rubber, 0.05), coupling);
+  sim.attach_membrane(membrane);
   int touching = 0;
   for (int s = 0; s < 300; ++s) {
     sim.step();
     touching += sim.membrane_load().normal_force > 0.0;
-    const auto& nodal = sim.membrane()->nodal_contact_force();
+    const auto& nodal = membrane->nodal_contact_force();
     const Vec<3> on_particles = sim.membrane_load().force;
     const double scale = std::max(1e-30, norm(on_particles));
     for (int k = 0; k < 3; ++k) {
@@ -99,10 +100,10 @@ TEST_CASE("the facet forces on the particles are minus the nodal forces on the m
       REQUIRE(on_particles[k] == Approx(-nodal.row(k).sum()).margin(1e-12 * scale));
     }
   }
-  CHECK(sim.membrane()->counters().coupling_steps == 300);
+  CHECK(membrane->counters().coupling_steps == 300);
   // One copy each way per coupling step (and one download at the attach).
-  CHECK(sim.membrane()->counters().uploads == 300 + 1);
-  CHECK(sim.membrane()->counters().downloads == 300 + 1);
+  CHECK(membrane->counters().uploads == 300 + 1);
+  CHECK(membrane->counters().downloads == 300 + 1);
   CHECK(touching > 150);  // the particles were in contact for most of the steps checked
 }
 

@@ -9,7 +9,7 @@
 #include <filesystem>
 #include <string>
 
-#include "core/laboratory.hpp"
+#include "lab/laboratory.hpp"
 #include "tests/support.hpp"
 
 using namespace fjdem;

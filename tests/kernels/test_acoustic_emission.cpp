@@ -10,7 +10,7 @@
 #include <random>
 #include <vector>
 
-#include "core/acoustic_emission.hpp"
+#include "analysis/ae_catalogue.hpp"
 #include "core/simulation.hpp"
 #include "tests/support.hpp"
 

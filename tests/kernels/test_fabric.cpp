@@ -20,8 +20,8 @@
 #include <string>
 #include <vector>
 
-#include "core/fabric.hpp"
-#include "core/laboratory.hpp"
+#include "analysis/fabric.hpp"
+#include "lab/laboratory.hpp"
 #include "kernels/fabric.hpp"
 #include "tests/support.hpp"
 

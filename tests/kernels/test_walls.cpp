@@ -3,7 +3,7 @@
 #include <cmath>
 
 #include "core/simulation.hpp"
-#include "core/specimen.hpp"
+#include "lab/specimen.hpp"
 #include "tests/support.hpp"
 
 using namespace fjdem;

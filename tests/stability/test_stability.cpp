@@ -13,9 +13,9 @@
 #include <string>
 
 #include "core/errors.hpp"
-#include "core/packing.hpp"
+#include "lab/packing.hpp"
 #include "core/simulation.hpp"
-#include "core/specimen.hpp"
+#include "lab/specimen.hpp"
 
 using namespace fjdem;
 
