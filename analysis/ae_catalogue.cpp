@@ -1,6 +1,5 @@
 #include "analysis/ae_catalogue.hpp"
 
-#include <hdf5.h>
 
 #include <Eigen/Dense>
 #include <algorithm>
@@ -194,101 +193,6 @@ std::vector<AeEvent> ae_events_from_columns(const std::map<std::string, std::vec
     e.damage_stage = static_cast<int>(next());
   }
   return events;
-}
-
-namespace {
-
-// An HDF5 handle closed by its own close function.
-struct Handle {
-  hid_t id;
-  herr_t (*close)(hid_t);
-  Handle(hid_t i, herr_t (*c)(hid_t)) : id(i), close(c) {}
-  Handle(const Handle&) = delete;
-  Handle& operator=(const Handle&) = delete;
-  ~Handle() {
-    if (id >= 0) close(id);
-  }
-  bool valid() const { return id >= 0; }
-};
-
-// Opens a closed file read-only, and a file whose writer runs (or was killed) as SWMR reader.
-hid_t open_for_reading(const std::string& path) {
-  H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
-  std::error_code ec;
-  if (!std::filesystem::is_regular_file(path, ec)) throw InputError(path + ": no such file");
-  hid_t file = H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
-  if (file < 0) file = H5Fopen(path.c_str(), H5F_ACC_RDONLY | H5F_ACC_SWMR_READ, H5P_DEFAULT);
-  if (file < 0) throw InputError(path + ": not a readable HDF5 file");
-  return file;
-}
-
-std::vector<std::string> read_strings(hid_t object, bool attribute) {
-  Handle space(attribute ? H5Aget_space(object) : H5Dget_space(object), H5Sclose);
-  const hssize_t n = space.valid() ? H5Sget_simple_extent_npoints(space.id) : -1;
-  if (n < 0) return {};
-  Handle type(H5Tcopy(H5T_C_S1), H5Tclose);
-  H5Tset_size(type.id, H5T_VARIABLE);
-  H5Tset_cset(type.id, H5T_CSET_UTF8);
-  std::vector<char*> raw(static_cast<size_t>(n), nullptr);
-  const herr_t status = n == 0 ? 0
-                        : attribute ? H5Aread(object, type.id, raw.data())
-                                    : H5Dread(object, type.id, H5S_ALL, H5S_ALL, H5P_DEFAULT, raw.data());
-  std::vector<std::string> out;
-  for (char* s : raw) {
-    out.push_back(status >= 0 && s != nullptr ? s : "");
-    if (s != nullptr) H5free_memory(s);
-  }
-  return out;
-}
-
-std::vector<double> read_doubles(hid_t group, const std::string& name) {
-  Handle set(H5Dopen2(group, name.c_str(), H5P_DEFAULT), H5Dclose);
-  if (!set.valid()) return {};
-  Handle space(H5Dget_space(set.id), H5Sclose);
-  hsize_t n = 0;
-  if (H5Sget_simple_extent_ndims(space.id) != 1) return {};
-  H5Sget_simple_extent_dims(space.id, &n, nullptr);
-  std::vector<double> values(n);
-  if (n > 0 && H5Dread(set.id, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, values.data()) < 0) return {};
-  return values;
-}
-
-}  // namespace
-
-std::map<std::string, std::vector<double>> read_table(const std::string& path, const std::string& table) {
-  Handle file(open_for_reading(path), H5Fclose);
-  if (H5Lexists(file.id, table.c_str(), H5P_DEFAULT) <= 0)
-    throw InputError(path + ": no table /" + table + " (was the run made with it enabled?)");
-  Handle group(H5Gopen2(file.id, table.c_str(), H5P_DEFAULT), H5Gclose);
-  if (!group.valid() || H5Aexists(group.id, "columns") <= 0) throw InputError(path + ": /" + table + " is not a table");
-  Handle attribute(H5Aopen(group.id, "columns", H5P_DEFAULT), H5Aclose);
-  std::map<std::string, std::vector<double>> columns;
-  size_t rows = std::numeric_limits<size_t>::max();
-  for (const auto& name : read_strings(attribute.id, true)) {
-    columns[name] = read_doubles(group.id, name);
-    rows = std::min(rows, columns[name].size());
-  }
-  // A killed run may leave columns of different lengths; only whole rows count.
-  for (auto& [name, values] : columns) values.resize(rows);
-  return columns;
-}
-
-bool has_table(const std::string& path, const std::string& table) {
-  Handle file(open_for_reading(path), H5Fclose);
-  return H5Lexists(file.id, table.c_str(), H5P_DEFAULT) > 0;
-}
-
-std::optional<std::string> read_resolved_parameter(const std::string& path, const std::string& key) {
-  Handle file(open_for_reading(path), H5Fclose);
-  if (H5Lexists(file.id, "scene", H5P_DEFAULT) <= 0 || H5Lexists(file.id, "scene/resolved", H5P_DEFAULT) <= 0)
-    return std::nullopt;
-  Handle keys(H5Dopen2(file.id, "scene/resolved/keys", H5P_DEFAULT), H5Dclose);
-  Handle values(H5Dopen2(file.id, "scene/resolved/values", H5P_DEFAULT), H5Dclose);
-  if (!keys.valid() || !values.valid()) return std::nullopt;
-  const auto k = read_strings(keys.id, false), v = read_strings(values.id, false);
-  for (size_t i = 0; i < k.size() && i < v.size(); ++i)
-    if (k[i] == key) return v[i];
-  return std::nullopt;
 }
 
 }  // namespace fjdem

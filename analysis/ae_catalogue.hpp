@@ -87,7 +87,7 @@ class AeCatalogue {
   std::vector<double> assign_stages(const CurveAnalysis& curve);
   const std::vector<AeEvent>& events() const { return events_; }
 
-  // Checkpoints (core/checkpoint.hpp): the events so far and the strain samples.
+  // Checkpoints (io/checkpoint.hpp): the events so far and the strain samples.
   template <class Writer>
   void save_checkpoint(Writer& w) const {
     w.records("events", events_);
@@ -118,11 +118,5 @@ const std::vector<std::string>& ae_event_columns();
 std::vector<double> ae_event_row(const AeEvent& e);
 std::vector<AeEvent> ae_events_from_columns(const std::map<std::string, std::vector<double>>& columns);
 
-// A table of an output file, column by column (rows a killed run left unwritten are dropped).
-// Throws InputError naming the file when it or the table is missing.
-std::map<std::string, std::vector<double>> read_table(const std::string& path, const std::string& table);
-bool has_table(const std::string& path, const std::string& table);  // is /table in the run file?
-// A resolved scene parameter of an output file (/scene/resolved), as text; empty when absent.
-std::optional<std::string> read_resolved_parameter(const std::string& path, const std::string& key);
 
 }  // namespace fjdem

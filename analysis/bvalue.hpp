@@ -94,8 +94,5 @@ std::string format_ae_summary(const AeStatistics& s);
 // returns the paths written.
 std::vector<std::string> write_ae_csv(const AeStatistics& s, const std::vector<AeEvent>& events, const std::string& stem);
 
-// `fjdem ae RUN.h5`: reads the catalogue, writes the CSV files next to the run, returns the report.
-// bin <= 0 and window <= 0 take the run's acoustic_emission.magnitude_bin and window_events.
-std::string ae_report(const std::string& run_file, double bin, int window);
 
 }  // namespace fjdem

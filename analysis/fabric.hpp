@@ -5,7 +5,7 @@
 // Formulas, axes and layout: docs/fabric.md.
 //
 // Axes: the loading axis is the specimen's axial direction, the last coordinate (y in 2D, z in
-// 3D; core/specimen.hpp). The spec's "x" (F11 along the loading axis) is that axis here.
+// 3D; lab/specimen.hpp). The spec's "x" (F11 along the loading axis) is that axis here.
 #pragma once
 #include <array>
 #include <cstdint>

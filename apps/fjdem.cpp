@@ -6,7 +6,7 @@
 #include <iostream>
 #include <sstream>
 
-#include "analysis/bvalue.hpp"
+#include "lab/ae_report.hpp"
 #include "calibrate/calibration.hpp"
 #include "io/checkpoint.hpp"
 #include "core/errors.hpp"

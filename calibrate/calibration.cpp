@@ -23,6 +23,7 @@
 
 #include "core/errors.hpp"
 #include "io/output.hpp"
+#include "io/run_tables.hpp"
 #include "io/scene.hpp"
 
 namespace fjdem {
@@ -814,19 +815,6 @@ std::vector<std::string> fragment_overrides(const std::string& path) {
   return out;
 }
 
-double summary_value(const std::string& text, const std::string& label) {
-  std::istringstream lines(text);
-  for (std::string line; std::getline(lines, line);) {
-    const auto first = line.find_first_not_of(' ');
-    if (first == std::string::npos || line.compare(first, label.size(), label) != 0) continue;
-    const char* rest = line.c_str() + first + label.size();
-    char* end = nullptr;
-    const double v = std::strtod(rest, &end);
-    if (end != rest) return v;
-  }
-  return NAN;
-}
-
 // ---- The DEM calibration -------------------------------------------------------------------
 
 namespace {
@@ -956,35 +944,37 @@ std::string test_of(const CalibrationTarget& t) {
   return name;
 }
 
-// The measured value of a target from its test's summary text; NaN when the run did not give it.
-double measured_value(const CalibrationTarget& t, const std::string& summary) {
-  const double mpa = 1e6;
-  if (t.quantity == "ucs") return summary_value(summary, "peak deviator [MPa]") * mpa;
-  if (t.quantity == "modulus") return summary_value(summary, "E (tangent, 40-60% peak) [MPa]") * mpa;
-  if (t.quantity == "initial_modulus") return summary_value(summary, "E0 (compaction stage) [MPa]") * mpa;
-  if (t.quantity == "modulus_ratio")
-    return summary_value(summary, "E0 (compaction stage) [MPa]") / summary_value(summary, "E (tangent, 40-60% peak) [MPa]");
-  if (t.quantity == "poisson_ratio") return summary_value(summary, "Poisson ratio");
-  if (t.quantity == "brazilian") return summary_value(summary, "Brazilian tensile strength [MPa]") * mpa;
-  return summary_value(summary, "peak axial stress [MPa]") * mpa;
+// The measured value of a target from its test's /curve_analysis row (docs/output.md), read
+// from the child's HDF5 file at full precision; NaN when the run did not give it.
+double measured_value(const CalibrationTarget& t, const std::string& run_file) {
+  std::map<std::string, std::vector<double>> row;
+  try {
+    row = read_table(run_file, "curve_analysis");
+  } catch (const InputError&) {
+    return NAN;
+  }
+  auto column = [&](const char* name) {
+    const auto it = row.find(name);
+    return it == row.end() || it->second.empty() ? NAN : it->second.back();
+  };
+  if (t.quantity == "ucs") return column("peak_deviator");
+  if (t.quantity == "modulus") return column("modulus");
+  if (t.quantity == "initial_modulus") return column("initial_modulus");
+  if (t.quantity == "modulus_ratio") return column("initial_modulus") / column("modulus");
+  if (t.quantity == "poisson_ratio") return column("poisson_ratio");
+  // brazilian: the peak of 2F / (pi D t), which the Brazilian test records as its axial stress.
+  return column("peak_axial_stress");
 }
 
 // ---- Child processes ----
 
 struct Job {
   std::vector<std::string> args;  // after the executable
+  std::string output;             // its HDF5 file (runs)
   std::string log;                // its stdout and stderr
   int threads = 1;
   int exit_code = -1;
-  std::string text;               // the log, read back
 };
-
-std::string read_text(const std::string& path) {
-  std::ifstream in(path);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
 
 pid_t spawn(const std::string& executable, const Job& job) {
   std::vector<std::string> words = {executable};
@@ -1025,7 +1015,6 @@ void run_jobs(std::vector<Job>& jobs, const std::string& executable, int paralle
     if (pid > 0 && running.count(pid)) {
       Job& job = jobs[running[pid]];
       job.exit_code = WIFEXITED(wstatus) ? WEXITSTATUS(wstatus) : 128 + (WIFSIGNALED(wstatus) ? WTERMSIG(wstatus) : 0);
-      job.text = read_text(job.log);
       running.erase(pid);
       ++done;
       continue;
@@ -1298,7 +1287,8 @@ class Calibration {
           std::snprintf(stem, sizeof stem, "%s/it%02d_%s_%s", runs_dir_.c_str(), it.index, stage.c_str(), test.name.c_str());
           std::string name = stem;
           if (seeds > 1) name += "_seed" + std::to_string(base_seed_ + s);
-          j.args = {"run", scene_path_, "--output", name + ".h5", "--quiet"};
+          j.output = name + ".h5";
+          j.args = {"run", scene_path_, "--output", j.output, "--quiet"};
           std::vector<std::string> overrides = spec_.scene_overrides;
           for (const auto& [key, value] : scene_values(point)) overrides.push_back(key + "=" + real_text(value));
           overrides.push_back("specimen.load_from=\"" + specimen + "\"");
@@ -1327,7 +1317,7 @@ class Calibration {
           double sum = 0, sum2 = 0;
           for (int s = 0; s < seeds; ++s) {
             const Job& job = jobs[k * seeds + s];
-            const double v = job.exit_code == 0 ? measured_value(target, job.text) : NAN;
+            const double v = job.exit_code == 0 ? measured_value(target, job.output) : NAN;
             if (!(v > 0)) {
               std::fprintf(stderr, "calibrate: %s gave no %s (exit code %d), see %s\n", test.c_str(), target.label().c_str(),
                            job.exit_code, job.log.c_str());

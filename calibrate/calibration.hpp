@@ -189,8 +189,4 @@ void start_from_fragment(CalibrationSpec& spec, const std::string& fragment);
 // `fjdem run SCENE --set-file FRAGMENT` applies a calibration result.
 std::vector<std::string> fragment_overrides(const std::string& path);
 
-// A value of an end-of-run summary (core/laboratory.cpp format_summary): the number after
-// `label` on its line. NaN when absent.
-double summary_value(const std::string& text, const std::string& label);
-
 }  // namespace fjdem

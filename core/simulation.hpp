@@ -157,7 +157,7 @@ class Simulation {
   // Recomputes the critical time step (after radii or stiffness change) and dt when automatic.
   void update_time_step();
 
-  // The whole state of the time loop into / from a checkpoint (core/checkpoint.hpp, layout in
+  // The whole state of the time loop into / from a checkpoint (io/checkpoint.hpp, layout in
   // docs/checkpoint.md). load_state needs a simulation built from the same scene and specimen.
   void save_state(StateWriter& w) const;
   void load_state(StateReader& r);

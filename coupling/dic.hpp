@@ -98,7 +98,7 @@ class VirtualDic {
   // Current positions of the points in the last evaluation (3D coordinates as in DicSurface).
   const std::vector<Eigen::Vector3d>& current() const { return current_; }
   long particle_copies() const { return particle_copies_; }  // device->host copies of x
-  // The reference, the windows and the last evaluation (core/checkpoint.hpp).
+  // The reference, the windows and the last evaluation (io/checkpoint.hpp).
   void save_checkpoint(StateWriter& w) const;
   void load_checkpoint(StateReader& r);
 

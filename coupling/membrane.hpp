@@ -117,7 +117,7 @@ class Membrane {
   // steps taken.
   long relax(const Points& external, double tolerance, long max_steps);
 
-  // The nodal state, the masses as raised, the pressure and the damping (core/checkpoint.hpp);
+  // The nodal state, the masses as raised, the pressure and the damping (io/checkpoint.hpp);
   // loading needs a membrane built from the same mesh.
   void save_checkpoint(StateWriter& w) const;
   void load_checkpoint(StateReader& r);

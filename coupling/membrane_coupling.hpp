@@ -57,7 +57,7 @@ class MembraneCoupling final : public MembraneHook<Dim> {
   const MembraneFacets<Dim>& facets() const { return facets_; }
 
   // The FEM state, the device candidate lists with their shear history, and the exchange's own
-  // state (core/checkpoint.hpp); loading follows attach() on the same specimen.
+  // state (io/checkpoint.hpp); loading follows attach() on the same specimen.
   void save_checkpoint(StateWriter& w) const override;
   void load_checkpoint(StateReader& r) override;
 

@@ -3,7 +3,6 @@
 #include "io/checkpoint.hpp"
 
 #include <fcntl.h>
-#include <hdf5.h>
 #include <sys/stat.h>
 #include <sys/statvfs.h>
 #include <unistd.h>
@@ -14,6 +13,7 @@
 #include <filesystem>
 
 #include "core/errors.hpp"
+#include "io/hdf5.hpp"
 
 namespace fjdem {
 namespace {
@@ -25,51 +25,7 @@ constexpr std::int64_t kFormat = 1;
 constexpr std::size_t kSealBytes = 512;
 constexpr const char* kSealTitle = "fjdem checkpoint seal";
 
-std::string hdf5_message() {
-  std::string message;
-  H5Ewalk2(
-      H5E_DEFAULT, H5E_WALK_UPWARD,
-      [](unsigned n, const H5E_error2_t* error, void* data) -> herr_t {
-        if (n == 0 && error->desc != nullptr) *static_cast<std::string*>(data) = error->desc;
-        return 0;
-      },
-      &message);
-  H5Eclear2(H5E_DEFAULT);
-  return message.empty() ? std::string("unknown HDF5 error") : message;
-}
-
 std::string system_message() { return std::strerror(errno); }
-
-// An HDF5 identifier closed by the close function of its kind.
-class Handle {
- public:
-  using Closer = herr_t (*)(hid_t);
-  Handle() = default;
-  Handle(hid_t id, Closer closer) : id_(id), closer_(closer) {}
-  Handle(Handle&& o) noexcept : id_(o.id_), closer_(o.closer_) { o.id_ = -1; }
-  Handle& operator=(Handle&& o) noexcept {
-    if (this != &o) {
-      reset();
-      id_ = o.id_;
-      closer_ = o.closer_;
-      o.id_ = -1;
-    }
-    return *this;
-  }
-  ~Handle() { reset(); }
-  hid_t get() const { return id_; }
-  bool valid() const { return id_ >= 0; }
-  herr_t reset() {
-    herr_t status = 0;
-    if (id_ >= 0 && closer_) status = closer_(id_);
-    id_ = -1;
-    return status;
-  }
-
- private:
-  hid_t id_ = -1;
-  Closer closer_ = nullptr;
-};
 
 hid_t file_type_of(detail::Element e) {
   switch (e) {
@@ -110,8 +66,8 @@ bool same_element(hid_t stored, detail::Element e) {
   return cls != H5T_INTEGER || H5Tget_sign(stored) == H5Tget_sign(want);
 }
 
-Handle string_type() {
-  Handle type(H5Tcopy(H5T_C_S1), H5Tclose);
+Hid string_type() {
+  Hid type(H5Tcopy(H5T_C_S1), H5Tclose);
   H5Tset_size(type.get(), H5T_VARIABLE);
   H5Tset_cset(type.get(), H5T_CSET_UTF8);
   return type;
@@ -251,8 +207,8 @@ void verify_seal(const std::string& path) {
 
 struct CheckpointWriter::Impl {
   std::string path, temporary;
-  Handle file;
-  std::vector<Handle> groups;  // the current group is groups.back() (or the file)
+  Hid file;
+  std::vector<Hid> groups;  // the current group is groups.back() (or the file)
   std::vector<std::string> names;
   bool committed = false;
   std::uint64_t bytes = 0;
@@ -273,8 +229,8 @@ struct CheckpointWriter::Impl {
   }
   void attribute(const std::string& name, hid_t file_type, hid_t memory_type, const void* value) {
     const std::string what = "write attribute " + where(name);
-    Handle space(check(H5Screate(H5S_SCALAR), what), H5Sclose);
-    Handle a(check(H5Acreate2(current(), name.c_str(), file_type, space.get(), H5P_DEFAULT, H5P_DEFAULT), what),
+    Hid space(check(H5Screate(H5S_SCALAR), what), H5Sclose);
+    Hid a(check(H5Acreate2(current(), name.c_str(), file_type, space.get(), H5P_DEFAULT, H5P_DEFAULT), what),
              H5Aclose);
     check(H5Awrite(a.get(), memory_type, value), what);
   }
@@ -285,12 +241,12 @@ CheckpointWriter::CheckpointWriter(const std::string& path) : impl_(std::make_un
   impl_->path = path;
   impl_->temporary = path + ".tmp";
   // The latest format checksums every piece of metadata; the user block holds the seal.
-  Handle access(H5Pcreate(H5P_FILE_ACCESS), H5Pclose);
-  Handle creation(H5Pcreate(H5P_FILE_CREATE), H5Pclose);
+  Hid access(H5Pcreate(H5P_FILE_ACCESS), H5Pclose);
+  Hid creation(H5Pcreate(H5P_FILE_CREATE), H5Pclose);
   if (H5Pset_libver_bounds(access.get(), H5F_LIBVER_LATEST, H5F_LIBVER_LATEST) < 0 ||
       H5Pset_userblock(creation.get(), kSealBytes) < 0)
     impl_->fail("set up the file properties");
-  impl_->file = Handle(H5Fcreate(impl_->temporary.c_str(), H5F_ACC_TRUNC, creation.get(), access.get()), H5Fclose);
+  impl_->file = Hid(H5Fcreate(impl_->temporary.c_str(), H5F_ACC_TRUNC, creation.get(), access.get()), H5Fclose);
   if (!impl_->file.valid()) impl_->fail("create the file");
   value("format", kFormat);
 }
@@ -304,7 +260,7 @@ CheckpointWriter::~CheckpointWriter() {
 
 void CheckpointWriter::enter(const std::string& name) {
   Impl& m = *impl_;
-  Handle g(m.check(H5Gcreate2(m.current(), name.c_str(), H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT),
+  Hid g(m.check(H5Gcreate2(m.current(), name.c_str(), H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT),
                    "create group " + m.where(name)),
            H5Gclose);
   m.groups.push_back(std::move(g));
@@ -326,7 +282,7 @@ void CheckpointWriter::integer(const std::string& name, std::int64_t v) {
 }
 
 void CheckpointWriter::value(const std::string& name, const std::string& v) {
-  Handle type = string_type();
+  Hid type = string_type();
   const char* text = v.c_str();
   impl_->attribute(name, type.get(), type.get(), &text);
 }
@@ -336,11 +292,11 @@ void CheckpointWriter::array(const std::string& name, detail::Element element, c
   Impl& m = *impl_;
   const std::string what = "write dataset " + m.where(name);
   std::vector<hsize_t> shape(dims.begin(), dims.end());
-  Handle space(m.check(shape.empty() ? H5Screate(H5S_SCALAR)
+  Hid space(m.check(shape.empty() ? H5Screate(H5S_SCALAR)
                                      : H5Screate_simple(static_cast<int>(shape.size()), shape.data(), nullptr),
                        what),
                H5Sclose);
-  Handle set(m.check(H5Dcreate2(m.current(), name.c_str(), file_type_of(element), space.get(), H5P_DEFAULT,
+  Hid set(m.check(H5Dcreate2(m.current(), name.c_str(), file_type_of(element), space.get(), H5P_DEFAULT,
                                 H5P_DEFAULT, H5P_DEFAULT),
                      what),
              H5Dclose);
@@ -352,10 +308,10 @@ void CheckpointWriter::array(const std::string& name, detail::Element element, c
 void CheckpointWriter::strings(const std::string& name, const std::vector<std::string>& values) {
   Impl& m = *impl_;
   const std::string what = "write dataset " + m.where(name);
-  Handle type = string_type();
+  Hid type = string_type();
   const hsize_t n = values.size();
-  Handle space(m.check(H5Screate_simple(1, &n, nullptr), what), H5Sclose);
-  Handle set(m.check(H5Dcreate2(m.current(), name.c_str(), type.get(), space.get(), H5P_DEFAULT, H5P_DEFAULT,
+  Hid space(m.check(H5Screate_simple(1, &n, nullptr), what), H5Sclose);
+  Hid set(m.check(H5Dcreate2(m.current(), name.c_str(), type.get(), space.get(), H5P_DEFAULT, H5P_DEFAULT,
                                 H5P_DEFAULT),
                      what),
              H5Dclose);
@@ -385,8 +341,8 @@ std::uint64_t CheckpointWriter::bytes() const { return impl_->bytes; }
 
 struct CheckpointReader::Impl {
   std::string path;
-  Handle file;
-  std::vector<Handle> groups;
+  Hid file;
+  std::vector<Hid> groups;
   std::vector<std::string> names;
 
   hid_t current() const { return groups.empty() ? file.get() : groups.back().get(); }
@@ -401,7 +357,7 @@ CheckpointReader::CheckpointReader(const std::string& path) : impl_(std::make_un
   H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
   impl_->path = path;
   verify_seal(path);
-  impl_->file = Handle(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
+  impl_->file = Hid(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
   if (!impl_->file.valid()) fail("sealed, but HDF5 cannot open it: " + hdf5_message());
   if (integer("format") != kFormat) fail("not checkpoint format " + std::to_string(kFormat));
 }
@@ -420,7 +376,7 @@ bool CheckpointReader::has_group(const std::string& name) const {
     H5Eclear2(H5E_DEFAULT);
     return false;
   }
-  Handle g(H5Gopen2(at, name.c_str(), H5P_DEFAULT), H5Gclose);
+  Hid g(H5Gopen2(at, name.c_str(), H5P_DEFAULT), H5Gclose);
   H5Eclear2(H5E_DEFAULT);
   return g.valid();
 }
@@ -428,7 +384,7 @@ bool CheckpointReader::has_group(const std::string& name) const {
 void CheckpointReader::enter(const std::string& name) {
   Impl& m = *impl_;
   if (!has_group(name)) fail("no group " + m.where(name));
-  Handle g(H5Gopen2(m.current(), name.c_str(), H5P_DEFAULT), H5Gclose);
+  Hid g(H5Gopen2(m.current(), name.c_str(), H5P_DEFAULT), H5Gclose);
   if (!g.valid()) fail("cannot open group " + m.where(name) + ": " + hdf5_message());
   m.groups.push_back(std::move(g));
   m.names.push_back(name);
@@ -441,9 +397,9 @@ void CheckpointReader::leave() {
 
 namespace {
 
-Handle open_attribute(const CheckpointReader& r, hid_t at, const std::string& name, const std::string& full) {
+Hid open_attribute(const CheckpointReader& r, hid_t at, const std::string& name, const std::string& full) {
   if (H5Aexists(at, name.c_str()) <= 0) r.fail("no attribute " + full);
-  Handle a(H5Aopen(at, name.c_str(), H5P_DEFAULT), H5Aclose);
+  Hid a(H5Aopen(at, name.c_str(), H5P_DEFAULT), H5Aclose);
   if (!a.valid()) r.fail("cannot open attribute " + full + ": " + hdf5_message());
   return a;
 }
@@ -452,8 +408,8 @@ Handle open_attribute(const CheckpointReader& r, hid_t at, const std::string& na
 
 double CheckpointReader::real(const std::string& name) const {
   const std::string full = impl_->where(name);
-  Handle a = open_attribute(*this, impl_->current(), name, full);
-  Handle type(H5Aget_type(a.get()), H5Tclose);
+  Hid a = open_attribute(*this, impl_->current(), name, full);
+  Hid type(H5Aget_type(a.get()), H5Tclose);
   double v = 0;
   if (H5Tget_class(type.get()) != H5T_FLOAT || H5Aread(a.get(), H5T_NATIVE_DOUBLE, &v) < 0)
     fail("attribute " + full + " is not a readable float64");
@@ -462,8 +418,8 @@ double CheckpointReader::real(const std::string& name) const {
 
 std::int64_t CheckpointReader::integer(const std::string& name) const {
   const std::string full = impl_->where(name);
-  Handle a = open_attribute(*this, impl_->current(), name, full);
-  Handle type(H5Aget_type(a.get()), H5Tclose);
+  Hid a = open_attribute(*this, impl_->current(), name, full);
+  Hid type(H5Aget_type(a.get()), H5Tclose);
   std::int64_t v = 0;
   if (H5Tget_class(type.get()) != H5T_INTEGER || H5Aread(a.get(), H5T_NATIVE_INT64, &v) < 0)
     fail("attribute " + full + " is not a readable integer");
@@ -472,11 +428,11 @@ std::int64_t CheckpointReader::integer(const std::string& name) const {
 
 std::string CheckpointReader::text(const std::string& name) const {
   const std::string full = impl_->where(name);
-  Handle a = open_attribute(*this, impl_->current(), name, full);
-  Handle type(H5Aget_type(a.get()), H5Tclose);
+  Hid a = open_attribute(*this, impl_->current(), name, full);
+  Hid type(H5Aget_type(a.get()), H5Tclose);
   if (H5Tget_class(type.get()) != H5T_STRING || H5Tis_variable_str(type.get()) <= 0)
     fail("attribute " + full + " is not a string");
-  Handle memory = string_type();
+  Hid memory = string_type();
   char* buffer = nullptr;
   if (H5Aread(a.get(), memory.get(), &buffer) < 0) fail("cannot read attribute " + full + ": " + hdf5_message());
   std::string v = buffer ? buffer : "";
@@ -490,9 +446,9 @@ std::vector<std::uint64_t> CheckpointReader::shape(const std::string& name) cons
     H5Eclear2(H5E_DEFAULT);
     fail("no dataset " + full);
   }
-  Handle set(H5Dopen2(impl_->current(), name.c_str(), H5P_DEFAULT), H5Dclose);
+  Hid set(H5Dopen2(impl_->current(), name.c_str(), H5P_DEFAULT), H5Dclose);
   if (!set.valid()) fail("cannot open dataset " + full + ": " + hdf5_message());
-  Handle space(H5Dget_space(set.get()), H5Sclose);
+  Hid space(H5Dget_space(set.get()), H5Sclose);
   const int rank = H5Sget_simple_extent_ndims(space.get());
   if (rank < 0) fail("cannot read the shape of " + full);
   std::vector<hsize_t> dims(static_cast<std::size_t>(rank));
@@ -523,11 +479,11 @@ void CheckpointReader::wrong_record(const std::string& name, std::size_t bytes) 
 
 void CheckpointReader::array(const std::string& name, detail::Element element, void* out) const {
   const std::string full = impl_->where(name);
-  Handle set(H5Dopen2(impl_->current(), name.c_str(), H5P_DEFAULT), H5Dclose);
+  Hid set(H5Dopen2(impl_->current(), name.c_str(), H5P_DEFAULT), H5Dclose);
   if (!set.valid()) fail("cannot open dataset " + full + ": " + hdf5_message());
-  Handle type(H5Dget_type(set.get()), H5Tclose);
+  Hid type(H5Dget_type(set.get()), H5Tclose);
   if (!same_element(type.get(), element)) fail(full + " does not hold " + element_name(element) + " values");
-  Handle space(H5Dget_space(set.get()), H5Sclose);
+  Hid space(H5Dget_space(set.get()), H5Sclose);
   if (H5Sget_simple_extent_npoints(space.get()) == 0) return;
   if (H5Dread(set.get(), memory_type_of(element), H5S_ALL, H5S_ALL, H5P_DEFAULT, out) < 0)
     fail("cannot read " + full + ": " + hdf5_message());
@@ -537,12 +493,12 @@ std::vector<std::string> CheckpointReader::strings(const std::string& name) cons
   const std::string full = impl_->where(name);
   const auto dims = shape(name);
   if (dims.size() != 1) wrong_rank(name, 1);
-  Handle set(H5Dopen2(impl_->current(), name.c_str(), H5P_DEFAULT), H5Dclose);
-  Handle type(H5Dget_type(set.get()), H5Tclose);
+  Hid set(H5Dopen2(impl_->current(), name.c_str(), H5P_DEFAULT), H5Dclose);
+  Hid type(H5Dget_type(set.get()), H5Tclose);
   if (H5Tget_class(type.get()) != H5T_STRING || H5Tis_variable_str(type.get()) <= 0)
     fail(full + " does not hold strings");
   std::vector<char*> buffers(dims[0], nullptr);
-  Handle memory = string_type();
+  Hid memory = string_type();
   if (!buffers.empty() && H5Dread(set.get(), memory.get(), H5S_ALL, H5S_ALL, H5P_DEFAULT, buffers.data()) < 0)
     fail("cannot read " + full + ": " + hdf5_message());
   std::vector<std::string> values;

@@ -1,7 +1,6 @@
-// CSV export of a run's tables and the report driver (core/export.hpp).
+// CSV export of a run's tables and the report driver (io/export.hpp).
 #include "io/export.hpp"
 
-#include <hdf5.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -14,6 +13,7 @@
 #include <fstream>
 
 #include "core/errors.hpp"
+#include "io/hdf5.hpp"
 
 #ifndef FJDEM_REPORT_SCRIPT
 #define FJDEM_REPORT_SCRIPT "scripts/report/report.py"
@@ -24,21 +24,9 @@ namespace {
 
 namespace fs = std::filesystem;
 
-// A metadata read that fails its checksum is retried this often (as in core/output.cpp): enough
+// A metadata read that fails its checksum is retried this often (as in io/output.cpp): enough
 // for a live writer, short on a file whose writer was killed mid-write.
 constexpr unsigned kSwmrReadAttempts = 20;
-
-// An HDF5 identifier closed by its close function.
-struct Handle {
-  hid_t id = -1;
-  herr_t (*closer)(hid_t) = nullptr;
-  Handle(hid_t i, herr_t (*c)(hid_t)) : id(i), closer(c) {}
-  Handle(const Handle&) = delete;
-  Handle& operator=(const Handle&) = delete;
-  ~Handle() {
-    if (id >= 0) closer(id);
-  }
-};
 
 struct Table {
   std::string name;
@@ -53,22 +41,22 @@ InputError error(const std::string& path, const std::string& what) {
 // The `columns` attribute of a group (1D, variable-length strings); empty when it has none.
 std::vector<std::string> column_names(hid_t group) {
   if (H5Aexists(group, "columns") <= 0) return {};
-  Handle attribute(H5Aopen(group, "columns", H5P_DEFAULT), H5Aclose);
-  Handle space(H5Aget_space(attribute.id), H5Sclose);
-  Handle type(H5Aget_type(attribute.id), H5Tclose);
-  if (attribute.id < 0 || space.id < 0 || type.id < 0 || H5Tget_class(type.id) != H5T_STRING ||
-      H5Tis_variable_str(type.id) <= 0 || H5Sget_simple_extent_ndims(space.id) != 1) {
+  Hid attribute(H5Aopen(group, "columns", H5P_DEFAULT), H5Aclose);
+  Hid space(H5Aget_space(attribute.get()), H5Sclose);
+  Hid type(H5Aget_type(attribute.get()), H5Tclose);
+  if (attribute.get() < 0 || space.get() < 0 || type.get() < 0 || H5Tget_class(type.get()) != H5T_STRING ||
+      H5Tis_variable_str(type.get()) <= 0 || H5Sget_simple_extent_ndims(space.get()) != 1) {
     return {};
   }
-  const auto n = static_cast<std::size_t>(H5Sget_simple_extent_npoints(space.id));
+  const auto n = static_cast<std::size_t>(H5Sget_simple_extent_npoints(space.get()));
   std::vector<char*> texts(n, nullptr);
-  Handle memory(H5Tcopy(H5T_C_S1), H5Tclose);
-  H5Tset_size(memory.id, H5T_VARIABLE);
-  H5Tset_cset(memory.id, H5T_CSET_UTF8);
+  Hid memory(H5Tcopy(H5T_C_S1), H5Tclose);
+  H5Tset_size(memory.get(), H5T_VARIABLE);
+  H5Tset_cset(memory.get(), H5T_CSET_UTF8);
   std::vector<std::string> names;
-  if (n > 0 && H5Aread(attribute.id, memory.id, texts.data()) >= 0) {
+  if (n > 0 && H5Aread(attribute.get(), memory.get(), texts.data()) >= 0) {
     for (char* t : texts) names.push_back(t != nullptr ? t : "");
-    H5Dvlen_reclaim(memory.id, space.id, H5P_DEFAULT, texts.data());
+    H5Dvlen_reclaim(memory.get(), space.get(), H5P_DEFAULT, texts.data());
   }
   return names;
 }
@@ -77,15 +65,15 @@ std::vector<double> read_column(const std::string& path, hid_t group, const std:
                                 const std::string& column) {
   const std::string full = "/" + table + "/" + column;
   if (H5Lexists(group, column.c_str(), H5P_DEFAULT) <= 0) throw error(path, "table column " + full + " is missing");
-  Handle dataset(H5Dopen2(group, column.c_str(), H5P_DEFAULT), H5Dclose);
-  Handle space(H5Dget_space(dataset.id), H5Sclose);
-  if (dataset.id < 0 || space.id < 0 || H5Sget_simple_extent_ndims(space.id) != 1) {
+  Hid dataset(H5Dopen2(group, column.c_str(), H5P_DEFAULT), H5Dclose);
+  Hid space(H5Dget_space(dataset.get()), H5Sclose);
+  if (dataset.get() < 0 || space.get() < 0 || H5Sget_simple_extent_ndims(space.get()) != 1) {
     throw error(path, full + " is not a 1D dataset");
   }
   hsize_t rows = 0;
-  H5Sget_simple_extent_dims(space.id, &rows, nullptr);
+  H5Sget_simple_extent_dims(space.get(), &rows, nullptr);
   std::vector<double> values(rows);
-  if (rows > 0 && H5Dread(dataset.id, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, values.data()) < 0) {
+  if (rows > 0 && H5Dread(dataset.get(), H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, values.data()) < 0) {
     throw error(path, "cannot read " + full);
   }
   return values;
@@ -97,9 +85,9 @@ hid_t open_run(const std::string& path, bool& complete) {
   hid_t file = H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
   if (file >= 0) return file;
   complete = false;
-  Handle access(H5Pcreate(H5P_FILE_ACCESS), H5Pclose);
-  H5Pset_metadata_read_attempts(access.id, kSwmrReadAttempts);
-  return H5Fopen(path.c_str(), H5F_ACC_RDONLY | H5F_ACC_SWMR_READ, access.id);
+  Hid access(H5Pcreate(H5P_FILE_ACCESS), H5Pclose);
+  H5Pset_metadata_read_attempts(access.get(), kSwmrReadAttempts);
+  return H5Fopen(path.c_str(), H5F_ACC_RDONLY | H5F_ACC_SWMR_READ, access.get());
 }
 
 std::vector<Table> read_tables(const std::string& path) {
@@ -107,11 +95,11 @@ std::vector<Table> read_tables(const std::string& path) {
   std::error_code ec;
   if (!fs::is_regular_file(path, ec)) throw error(path, "no such file");
   bool complete = true;
-  Handle file(open_run(path, complete), H5Fclose);
-  if (file.id < 0) throw error(path, "not a readable HDF5 file");
+  Hid file(open_run(path, complete), H5Fclose);
+  if (file.get() < 0) throw error(path, "not a readable HDF5 file");
   std::vector<std::string> groups;
   H5Literate(
-      file.id, H5_INDEX_NAME, H5_ITER_INC, nullptr,
+      file.get(), H5_INDEX_NAME, H5_ITER_INC, nullptr,
       [](hid_t, const char* name, const H5L_info_t*, void* data) -> herr_t {
         static_cast<std::vector<std::string>*>(data)->push_back(name);
         return 0;
@@ -119,13 +107,13 @@ std::vector<Table> read_tables(const std::string& path) {
       &groups);
   std::vector<Table> tables;
   for (const auto& name : groups) {
-    Handle group(H5Oopen(file.id, name.c_str(), H5P_DEFAULT), H5Oclose);
-    if (group.id < 0 || H5Iget_type(group.id) != H5I_GROUP) continue;
+    Hid group(H5Oopen(file.get(), name.c_str(), H5P_DEFAULT), H5Oclose);
+    if (group.get() < 0 || H5Iget_type(group.get()) != H5I_GROUP) continue;
     Table t;
     t.name = name;
-    t.columns = column_names(group.id);
+    t.columns = column_names(group.get());
     if (t.columns.empty()) continue;  // not a table (meta, scene, frames...)
-    for (const auto& column : t.columns) t.values.push_back(read_column(path, group.id, name, column));
+    for (const auto& column : t.columns) t.values.push_back(read_column(path, group.get(), name, column));
     // The complete rows (docs/output.md, After a kill): as many as the shortest column holds, and
     // in a file whose writer did not close it, less trailing rows that hold the fill value NaN.
     std::size_t rows = t.values.front().size();

@@ -2,7 +2,6 @@
 // reasons for SWMR are in docs/output.md.
 #include "io/output.hpp"
 
-#include <hdf5.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -14,6 +13,7 @@
 #include <set>
 
 #include "core/errors.hpp"
+#include "io/hdf5.hpp"
 
 namespace fjdem {
 namespace {
@@ -44,57 +44,6 @@ constexpr unsigned kSwmrReadAttempts = 20;
 
 const std::set<std::string> kReservedGroups = {"meta", "scene", "specimen", "frames"};
 
-// An HDF5 identifier that closes itself with the close function of its kind.
-class Hid {
- public:
-  using Closer = herr_t (*)(hid_t);
-  Hid() = default;
-  Hid(hid_t id, Closer closer) : id_(id), closer_(closer) {}
-  Hid(Hid&& other) noexcept : id_(other.id_), closer_(other.closer_) { other.id_ = -1; }
-  Hid& operator=(Hid&& other) noexcept {
-    if (this != &other) {
-      reset();
-      id_ = other.id_;
-      closer_ = other.closer_;
-      other.id_ = -1;
-    }
-    return *this;
-  }
-  Hid(const Hid&) = delete;
-  Hid& operator=(const Hid&) = delete;
-  ~Hid() { reset(); }
-
-  hid_t get() const { return id_; }
-  bool valid() const { return id_ >= 0; }
-  // Returns the close status, for the one close whose failure must be reported (the file's).
-  herr_t reset() {
-    herr_t status = 0;
-    if (id_ >= 0 && closer_ != nullptr) status = closer_(id_);
-    id_ = -1;
-    return status;
-  }
-
- private:
-  hid_t id_ = -1;
-  Closer closer_ = nullptr;
-};
-
-// The most specific message on HDF5's error stack (where the error was detected), then clears
-// the stack. HDF5's own printing is switched off, so this is the only report of the cause.
-std::string hdf5_message() {
-  std::string message;
-  H5Ewalk2(
-      H5E_DEFAULT, H5E_WALK_UPWARD,
-      [](unsigned n, const H5E_error2_t* error, void* data) -> herr_t {
-        if (n == 0 && error->desc != nullptr) *static_cast<std::string*>(data) = error->desc;
-        return 0;
-      },
-      &message);
-  H5Eclear2(H5E_DEFAULT);
-  return message.empty() ? std::string("unknown HDF5 error") : message;
-}
-
-void silence_hdf5_errors() { H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr); }
 
 Hid string_type() {
   Hid type(H5Tcopy(H5T_C_S1), H5Tclose);

@@ -114,7 +114,7 @@ class OutputFile {
   std::vector<std::string> columns(const std::string& table) const;
   // The entries written so far of a 1D appendable dataset (a table column, /frames/step,
   // /joint_frames/count...), as doubles; empty when there is no such dataset. For a restart that
-  // must know what the file already holds (core/xdmf.cpp).
+  // must know what the file already holds (io/xdmf.cpp).
   std::vector<double> written(const std::string& dataset) const;
 
  private:

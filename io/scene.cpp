@@ -524,7 +524,7 @@ struct Reader {
                 "loading.lateral");
 
     if (scene.loading.mode == "brazilian" && scene.dimension == 3 && sp.shape != "cylinder")
-      fail_pair(scene, "loading.mode", "a 3D Brazilian disc is cut from a cylinder (core/brazilian.hpp)", "specimen.shape");
+      fail_pair(scene, "loading.mode", "a 3D Brazilian disc is cut from a cylinder (lab/brazilian.hpp)", "specimen.shape");
     if (scene.loading.mode == "triaxial" && !(scene.loading.confining_stress > 0))
       fail_pair(scene, "loading.confining_stress", "must be > 0 (Pa) for a triaxial test",
                 "loading.mode");

@@ -1,7 +1,7 @@
 // Fabric and contact-force sums over the touching particle-particle contacts (spec: fabric.md),
 // per class: bonded (a flat joint with at least one intact bonded element) and unbonded (every
 // other touching contact); "all" is their sum, formed on the host. The host turns the sums into
-// tensors and coefficients (core/fabric.hpp).
+// tensors and coefficients (analysis/fabric.hpp).
 //
 // Reproducibility: fabric is output only and never feeds back into the dynamics, but its sums
 // are still made in a fixed order, like the wall forces (kernels/walls.hpp): one thread sums each
@@ -13,7 +13,6 @@
 #pragma once
 #include <Kokkos_Core.hpp>
 #include <array>
-#include <string>
 #include <vector>
 
 #include "core/compat.hpp"
@@ -45,7 +44,7 @@ KOKKOS_INLINE_FUNCTION FabricSample<Dim> fabric_sample(const Vec<Dim>& xa, const
   return s;
 }
 
-// Rose bin of a normal (core/fabric.hpp, RoseHistogram): 2D angle from x folded onto [0, pi);
+// Rose bin of a normal (core/fabric_sums.hpp, RoseHistogram): 2D angle from x folded onto [0, pi);
 // 3D folded onto the hemisphere about the loading axis, theta bin * angle_bins + beta bin.
 template <int Dim>
 KOKKOS_INLINE_FUNCTION int rose_bin(const Vec<Dim>& n, int angle_bins, int theta_bins, int loading_axis) {
@@ -83,28 +82,6 @@ struct FabricLayout {
 
 using FabricBlockSums = Kokkos::View<double**, Kokkos::LayoutRight>;
 constexpr int kFabricBlock = 1024;
-
-// Sums add(c, block, rows) over contacts in fixed blocks (see the top of this file); returns the
-// column sums on the host. `scratch` grows with the contact list.
-template <class Contribution>
-std::vector<double> sum_in_fixed_blocks(const char* label, int contacts, int columns, FabricBlockSums& scratch,
-                                        const Contribution& add) {
-  const int blocks = (contacts + kFabricBlock - 1) / kFabricBlock;
-  if (static_cast<int>(scratch.extent(0)) < blocks || static_cast<int>(scratch.extent(1)) != columns)
-    scratch = FabricBlockSums(std::string(label), blocks + blocks / 4 + 1, columns);
-  auto rows = scratch;
-  Kokkos::parallel_for(label, blocks, KOKKOS_LAMBDA(int b) {
-    for (int k = 0; k < columns; ++k) rows(b, k) = 0.0;
-    const int end = compat::min(contacts, (b + 1) * kFabricBlock);
-    for (int c = b * kFabricBlock; c < end; ++c) add(c, b, rows);
-  });
-  auto host = Kokkos::create_mirror_view(rows);
-  Kokkos::deep_copy(host, rows);  // the one device->host copy of a fabric sum
-  std::vector<double> sums(columns, 0.0);
-  for (int b = 0; b < blocks; ++b)
-    for (int k = 0; k < columns; ++k) sums[k] += host(b, k);
-  return sums;
-}
 
 // The contact data the fabric reads, and the class of each contact.
 template <int Dim>
@@ -172,62 +149,20 @@ class ContactFabric {
   ContactFabric(int rose_bins, int loading_axis) : rose_bins_(rose_bins), loading_axis_(loading_axis) {}
 
   std::array<FabricSums, kFabricClasses> sums(const Particles<Dim>& p, const ContactStore<Dim>& s,
-                                              const FlatJointStore<Dim>& j) {
-    using L = FabricLayout<Dim>;
-    const auto column = sum_in_fixed_blocks("fabric_sums", s.count, L::kColumns, tensor_blocks_,
-                                            FabricTensorContribution<Dim>{inputs(p, s, j)});
-    std::array<FabricSums, kFabricClasses> out{};
-    for (int cls : {kBondedContacts, kUnbondedContacts}) {
-      const double* v = &column[cls * L::kPerClass];
-      FabricSums& f = out[cls];
-      f.count = v[L::kCount];
-      f.normal_force = v[L::kNormalForce];
-      for (int k = 0; k < L::kSym; ++k) {
-        const int i = L::row_of(k), jj = L::column_of(k);
-        f.normal_normal[i][jj] = f.normal_normal[jj][i] = v[L::kNormalNormal + k];
-        f.force_normal[i][jj] = f.force_normal[jj][i] = v[L::kForceNormal + k];
-        f.shear_normal[i][jj] = f.shear_normal[jj][i] = v[L::kShearNormal + k];
-      }
-    }
-    out[kAllContacts] = out[kBondedContacts];
-    out[kAllContacts] += out[kUnbondedContacts];
-    return out;
-  }
+                                              const FlatJointStore<Dim>& j);
 
-  RoseHistogram rose(const Particles<Dim>& p, const ContactStore<Dim>& s, const FlatJointStore<Dim>& j) {
-    RoseHistogram r = empty_rose(Dim, rose_bins_);
-    const int bins = r.bins();
-    const auto column = sum_in_fixed_blocks(
-        "fabric_rose", s.count, 4 * bins, rose_blocks_,
-        FabricRoseContribution<Dim>{inputs(p, s, j), r.angle_bins, r.theta_bins, loading_axis_});
-    for (int k = 0; k < bins; ++k)
-      for (int cls : {kBondedContacts, kUnbondedContacts}) {
-        r.count[cls][k] = column[2 * (cls * bins + k)];
-        r.normal_force_sum[cls][k] = column[2 * (cls * bins + k) + 1];
-        r.count[kAllContacts][k] += r.count[cls][k];
-        r.normal_force_sum[kAllContacts][k] += r.normal_force_sum[cls][k];
-      }
-    return r;
-  }
+  RoseHistogram rose(const Particles<Dim>& p, const ContactStore<Dim>& s, const FlatJointStore<Dim>& j);
 
   int loading_axis() const { return loading_axis_; }
 
  private:
-  static FabricInputs<Dim> inputs(const Particles<Dim>& p, const ContactStore<Dim>& s, const FlatJointStore<Dim>& j) {
-    FabricInputs<Dim> in;
-    in.x = p.x;
-    in.first = s.first;
-    in.second = s.second;
-    in.touching = s.touching;
-    in.force = s.force_on_second;
-    in.is_joint = j.is_joint;
-    in.state = j.state;
-    in.joints = static_cast<int>(j.is_joint.extent(0));
-    return in;
-  }
+  static FabricInputs<Dim> inputs(const Particles<Dim>& p, const ContactStore<Dim>& s, const FlatJointStore<Dim>& j);
 
   int rose_bins_, loading_axis_;
   FabricBlockSums tensor_blocks_, rose_blocks_;
 };
+
+extern template class ContactFabric<2>;
+extern template class ContactFabric<3>;
 
 }  // namespace fjdem

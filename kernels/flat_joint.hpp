@@ -114,27 +114,16 @@ struct FlatJointStore {
 };
 
 template <int Dim>
-void remap_flat_joints(FlatJointStore<Dim>& j, const Kokkos::View<int*>& previous) {
-  j.is_joint = remap_rows(j.is_joint, previous, "fj_is_joint");
-  j.frame = remap_rows(j.frame, previous, "fj_frame");
-  j.state = remap_rows(j.state, previous, "fj_state");
-  j.gap = remap_rows(j.gap, previous, "fj_gap");
-  j.normal_force = remap_rows(j.normal_force, previous, "fj_normal_force");
-  j.shear_force = remap_rows(j.shear_force, previous, "fj_shear_force");
-}
+void remap_flat_joints(FlatJointStore<Dim>& j, const Kokkos::View<int*>& previous);
 
 // remap_rows keeps the column count of the old arrays; a first allocation needs it explicitly.
 template <int Dim>
-FlatJointStore<Dim> allocate_flat_joints(int contacts, int elements) {
-  FlatJointStore<Dim> j;
-  j.is_joint = Kokkos::View<int*>("fj_is_joint", contacts);
-  j.frame = Kokkos::View<double**>("fj_frame", contacts, Dim == 3 ? 3 : 1);
-  j.state = Kokkos::View<int**>("fj_state", contacts, elements);
-  j.gap = Kokkos::View<double**>("fj_gap", contacts, elements);
-  j.normal_force = Kokkos::View<double**>("fj_normal_force", contacts, elements);
-  j.shear_force = Kokkos::View<double**>("fj_shear_force", contacts, elements * (Dim - 1));
-  return j;
-}
+FlatJointStore<Dim> allocate_flat_joints(int contacts, int elements);
+
+extern template void remap_flat_joints<2>(FlatJointStore<2>& j, const Kokkos::View<int*>& previous);
+extern template void remap_flat_joints<3>(FlatJointStore<3>& j, const Kokkos::View<int*>& previous);
+extern template FlatJointStore<2> allocate_flat_joints<2>(int contacts, int elements);
+extern template FlatJointStore<3> allocate_flat_joints<3>(int contacts, int elements);
 
 // Micro-cracks in a device buffer; the host drains it (core/cracks).
 template <int Dim>
@@ -398,54 +387,17 @@ template <int Dim>
 DissipationSums compute_contacts_with_joints(const Particles<Dim>& p, const ContactStore<Dim>& s,
                                              const FlatJointStore<Dim>& joints, const CrackBuffer<Dim>& cracks,
                                              const FlatJointLaw& fj, const ContactLaw& law, double dt, long step,
-                                             double time) {
-  auto x = p.x; auto v = p.v; auto omega = p.omega; auto radius = p.radius; auto mass = p.mass;
-  auto first = s.first; auto second = s.second; auto shear = s.shear_force;
-  auto force = s.force_on_second; auto m_first = s.moment_on_first; auto m_second = s.moment_on_second;
-  auto energy = s.elastic_energy; auto touching = s.touching;
-  const ElementTable table = element_table(fj);
-  DissipationSums total;
-  Kokkos::parallel_reduce("flat_joint_contacts", s.count, KOKKOS_LAMBDA(int c, DissipationSums& lost) {
-    const int a = first(c), b = second(c);
-    const Vec<Dim> xa = load<Dim>(x, a), xb = load<Dim>(x, b);
-    const Spin<Dim> wa = load<kSpinDim<Dim>>(omega, a), wb = load<kSpinDim<Dim>>(omega, b);
-    const auto g = pair_geometry<Dim>(xa, load<Dim>(v, a), wa, radius(a), xb, load<Dim>(v, b), wb, radius(b));
-    Vec<Dim> f_b;
-    Spin<Dim> m_a, m_b;
-    if (joints.is_joint(c)) {
-      Vec<Dim> t1 = Vec<Dim>::zero();
-      if constexpr (Dim == 3) t1 = Vec<3>{{joints.frame(c, 0), joints.frame(c, 1), joints.frame(c, 2)}};
-      const ElementAccess<Dim> elem{joints, cracks, c, a, b, step, time};
-      const auto out = flat_joint_step<Dim>(fj, table, xa, wa, radius(a), xb, wb, radius(b), g, dt, t1, elem);
-      if constexpr (Dim == 3)
-        for (int k = 0; k < 3; ++k) joints.frame(c, k) = t1[k];
-      f_b = out.force_on_b;
-      m_a = out.moment_on_a;
-      m_b = out.moment_on_b;
-      energy(c) = out.elastic_energy;
-      touching(c) = out.touching ? 1 : 0;
-      lost += out.lost;
-      if (out.separated) joints.is_joint(c) = 0;  // spec: a fully broken, open joint is deleted
-      // The linear shear history of a joint stays at the zero its installation wrote, so that a
-      // deleted joint's contact starts without one.
-    } else {
-      Vec<Dim> fs = load<Dim>(shear, c);
-      const auto f = linear_pair_force<Dim>(g, xa, radius(a), mass(a), xb, radius(b), mass(b), law, dt, fs);
-      store<Dim>(shear, c, fs);
-      f_b = f.contact.on_b;
-      m_a = f.moment_on_a;
-      m_b = f.moment_on_b;
-      energy(c) = f.contact.elastic_energy;
-      touching(c) = f.contact.touching ? 1 : 0;
-      DissipationSums d;
-      d.v[kSlipLoss] = f.contact.dissipated;
-      lost += d;
-    }
-    store<Dim>(force, c, f_b);
-    store<kSpinDim<Dim>>(m_first, c, m_a);
-    store<kSpinDim<Dim>>(m_second, c, m_b);
-  }, Kokkos::Sum<DissipationSums>(total));
-  return total;
-}
+                                             double time);
+
+extern template DissipationSums compute_contacts_with_joints<2>(const Particles<2>& p, const ContactStore<2>& s,
+                                                                const FlatJointStore<2>& joints,
+                                                                const CrackBuffer<2>& cracks, const FlatJointLaw& fj,
+                                                                const ContactLaw& law, double dt, long step,
+                                                                double time);
+extern template DissipationSums compute_contacts_with_joints<3>(const Particles<3>& p, const ContactStore<3>& s,
+                                                                const FlatJointStore<3>& joints,
+                                                                const CrackBuffer<3>& cracks, const FlatJointLaw& fj,
+                                                                const ContactLaw& law, double dt, long step,
+                                                                double time);
 
 }  // namespace fjdem

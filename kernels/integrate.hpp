@@ -11,27 +11,9 @@ namespace fjdem {
 
 // force(i), moment(i) = sum over i's contacts, in the order of the gather list, plus gravity.
 template <int Dim>
-void gather_contact_forces(const Particles<Dim>& p, const ContactStore<Dim>& s, const Vec<Dim>& gravity) {
-  auto force = p.force; auto moment = p.moment; auto mass = p.mass;
-  auto start = s.particle_start; auto entries = s.particle_entries;
-  auto on_second = s.force_on_second; auto m_first = s.moment_on_first; auto m_second = s.moment_on_second;
-  Kokkos::parallel_for("gather_contact_forces", p.count, KOKKOS_LAMBDA(int i) {
-    Vec<Dim> f = mass(i) * gravity;
-    Spin<Dim> m = Spin<Dim>::zero();
-    for (int e = start(i); e < start(i + 1); ++e) {
-      const int c = entries(e) >> 1;
-      if (entries(e) & 1) {
-        f += load<Dim>(on_second, c);
-        m += load<kSpinDim<Dim>>(m_second, c);
-      } else {
-        f -= load<Dim>(on_second, c);
-        m += load<kSpinDim<Dim>>(m_first, c);
-      }
-    }
-    store<Dim>(force, i, f);
-    store<kSpinDim<Dim>>(moment, i, m);
-  });
-}
+void gather_contact_forces(const Particles<Dim>& p, const ContactStore<Dim>& s, const Vec<Dim>& gravity);
+extern template void gather_contact_forces<2>(const Particles<2>&, const ContactStore<2>&, const Vec<2>&);
+extern template void gather_contact_forces<3>(const Particles<3>&, const ContactStore<3>&, const Vec<3>&);
 
 // Cundall damping of one component: -alpha |F| sign(v).
 KOKKOS_INLINE_FUNCTION double local_damping(double f, double v, double alpha) {
@@ -41,51 +23,13 @@ KOKKOS_INLINE_FUNCTION double local_damping(double f, double v, double alpha) {
 // v += dt/2 (F + Fd)/m, omega likewise; if drift, then x += dt v. Returns the work of the
 // damping forces (<= 0), for the energy balance.
 template <int Dim>
-double half_kick(const Particles<Dim>& p, double dt, double alpha, bool drift) {
-  auto x = p.x; auto v = p.v; auto omega = p.omega;
-  auto force = p.force; auto moment = p.moment; auto mass = p.mass; auto inertia = p.inertia;
-  auto fixed = p.fixed;
-  const double h = 0.5 * dt;
-  double damping_work = 0.0;
-  Kokkos::parallel_reduce("half_kick", p.count, KOKKOS_LAMBDA(int i, double& total) {
-    // Summed here and added once: the reduction's slot is in memory, so each addition to it waits
-    // for the one before.
-    double work = 0.0;
-    for (int k = 0; k < Dim; ++k) {
-      if (!(fixed(i) & kFixVelocity)) {
-        const double fd = alpha > 0.0 ? local_damping(force(i, k), v(i, k), alpha) : 0.0;
-        const double v_old = v(i, k);
-        v(i, k) += h * (force(i, k) + fd) / mass(i);
-        work += fd * 0.5 * (v_old + v(i, k)) * h;
-      }
-      if (drift) x(i, k) += dt * v(i, k);
-    }
-    if (fixed(i) & kFixSpin) {
-      total += work;
-      return;
-    }
-    for (int k = 0; k < kSpinDim<Dim>; ++k) {
-      const double md = alpha > 0.0 ? local_damping(moment(i, k), omega(i, k), alpha) : 0.0;
-      const double w_old = omega(i, k);
-      omega(i, k) += h * (moment(i, k) + md) / inertia(i);
-      work += md * 0.5 * (w_old + omega(i, k)) * h;
-    }
-    total += work;
-  }, damping_work);
-  return damping_work;
-}
+double half_kick(const Particles<Dim>& p, double dt, double alpha, bool drift);
+extern template double half_kick<2>(const Particles<2>&, double, double, bool);
+extern template double half_kick<3>(const Particles<3>&, double, double, bool);
 
 template <int Dim>
-double kinetic_energy(const Particles<Dim>& p) {
-  auto v = p.v; auto omega = p.omega; auto mass = p.mass; auto inertia = p.inertia;
-  double e = 0.0;
-  Kokkos::parallel_reduce("kinetic_energy", p.count, KOKKOS_LAMBDA(int i, double& sum) {
-    double v2 = 0.0, w2 = 0.0;
-    for (int k = 0; k < Dim; ++k) v2 += v(i, k) * v(i, k);
-    for (int k = 0; k < kSpinDim<Dim>; ++k) w2 += omega(i, k) * omega(i, k);
-    sum += 0.5 * mass(i) * v2 + 0.5 * inertia(i) * w2;
-  }, e);
-  return e;
-}
+double kinetic_energy(const Particles<Dim>& p);
+extern template double kinetic_energy<2>(const Particles<2>&);
+extern template double kinetic_energy<3>(const Particles<3>&);
 
 }  // namespace fjdem

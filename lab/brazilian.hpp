@@ -5,7 +5,7 @@
 //       t = 1 m (unit thickness).
 //   3D: from a packed cylinder (axis z, diameter D = width), the slice of thickness
 //       t = min(height, D / 2) about mid-height, turned so that its axis lies along y: the platens
-//       then load it along z, the loading axis of core/specimen.hpp.
+//       then load it along z, the loading axis of lab/specimen.hpp.
 // Particles are kept when they lie wholly inside the disc; the platens start touching it.
 #pragma once
 #include "kernels/walls.hpp"
@@ -20,7 +20,7 @@ SpecimenData brazilian_disc(const SpecimenData& packed);
 // Disc thickness t of a disc made by brazilian_disc (1 m in 2D).
 double brazilian_thickness(const SpecimenData& disc);
 
-// The two platens at 0 and `height` along the loading axis (walls 0 and 1 of core/specimen.hpp).
+// The two platens at 0 and `height` along the loading axis (walls 0 and 1 of lab/specimen.hpp).
 template <int Dim>
 WallSet<Dim> brazilian_platens(double height, double platen_friction);
 

@@ -466,7 +466,7 @@ class LaboratoryTest {
       return std::vector<double>(h.data(), h.data() + h.size());
     };
     const auto& p = particles_;
-    drain_cracks();  // a frame shows the cracks formed up to it (core/xdmf.hpp)
+    drain_cracks();  // a frame shows the cracks formed up to it (io/xdmf.hpp)
     std::vector<double> damage(p.count, 0.0);
     if (scene_.flat_joint.enabled) damage = host(particle_damage<Dim>(sim_.contacts(), sim_.joints(), installed_bonds_));
     const std::uint64_t joints = write_joint_rows();
@@ -719,11 +719,11 @@ class LaboratoryTest {
   Particles<Dim> particles_;
   Simulation<Dim> sim_;
   double height0_ = 0;
-  double disc_diameter_ = 0, disc_thickness_ = 0;  // Brazilian test only (core/brazilian.hpp)
+  double disc_diameter_ = 0, disc_thickness_ = 0;  // Brazilian test only (lab/brazilian.hpp)
   typename Particles<Dim>::Vectors x_reference_;  // positions at the start of the stage
   double axial_strain_ = 0, lateral_strain_ = 0, volumetric_strain_ = 0;
   long rows_ = 0;
-  static constexpr int kLoadingAxis = Dim - 1;  // core/specimen.hpp: y in 2D, z in 3D
+  static constexpr int kLoadingAxis = Dim - 1;  // lab/specimen.hpp: y in 2D, z in 3D
   std::unique_ptr<ContactFabric<Dim>> fabric_;  // only when the scene asks for fabric
   bool loading_stage_ = false;
   long last_fabric_step_ = -1;
@@ -1046,7 +1046,7 @@ std::string format_summary(const RunSummary& s) {
     }
   }
   if (s.mode == "brazilian") {
-    // The peak of 2F / (pi D t) (core/brazilian.hpp), tracked sample by sample.
+    // The peak of 2F / (pi D t) (lab/brazilian.hpp), tracked sample by sample.
     row(o, "Brazilian tensile strength [MPa]", "%.4g", s.peak_stress / 1e6);
     row(o, "diametral strain at peak", "%.4g", s.curve.valid ? s.curve.strain_at_peak : 0.0);
     row(o, "tension cracks", "%.0f", static_cast<double>(s.tension_cracks));

@@ -1,4 +1,4 @@
-// The membrane and the virtual DIC in a laboratory test (core/laboratory.cpp calls these at a few
+// The membrane and the virtual DIC in a laboratory test (lab/laboratory.cpp calls these at a few
 // points): the membrane replaces the lateral walls and carries sigma3, the platens servo on its
 // cross-section during the isotropic stage, and the DIC evaluates from the start of axial
 // loading. Tables and frames written: docs/output.md (membrane, dic, dic_stages, dic_frames,
@@ -41,7 +41,7 @@ class LaboratorySurface {
   bool holds_lateral() const { return membrane_ != nullptr; }
   // The specimen's measures with the membrane's area and pressure (unchanged without membrane).
   SpecimenMeasure measure(const Simulation<Dim>& sim, const SpecimenMeasure& from_walls) const;
-  // The PFC servo of core/specimen.cpp on the two platens, over the membrane's cross-section.
+  // The PFC servo of lab/specimen.cpp on the two platens, over the membrane's cross-section.
   void servo_platens(Simulation<Dim>& sim, double target, double gain, double max_speed) const;
   // With each time-series row: the membrane table.
   void sample(OutputFile& out, const Simulation<Dim>& sim, double axial_strain, const SpecimenMeasure& m,
@@ -53,7 +53,7 @@ class LaboratorySurface {
   // After the curve analysis: the stages against S, into dic_stages and the summary.
   void finish(const CurveAnalysis& curve, OutputFile& out);
 
-  // The DIC and the series and summary kept so far (core/checkpoint.hpp); the membrane itself is
+  // The DIC and the series and summary kept so far (io/checkpoint.hpp); the membrane itself is
   // the simulation's.
   void save_checkpoint(StateWriter& w) const;
   void load_checkpoint(StateReader& r);

@@ -21,7 +21,7 @@ double container_volume(const Scene& s) {
   return sp.width * sp.depth * sp.height;
 }
 
-// SIGINT or SIGTERM while packing (core/checkpoint.hpp): packing is not checkpointed, and no
+// SIGINT or SIGTERM while packing (io/checkpoint.hpp): packing is not checkpointed, and no
 // file has been written yet.
 void stop_if_asked(const char* stage, int step) {
   const int signal_number = stop_signal();

@@ -1,11 +1,13 @@
 #!/usr/bin/env python3
 """Checks every #include "dir/..." of fjdem's sources against the layer matrix (README, Layout).
 
-Usage: check_layers.py [ROOT]   exit 0 when every include points down the layers, 1 otherwise.
+Usage: check_layers.py [ROOT]      exit 0 when every include points down the layers, 1 otherwise
+       check_layers.py --self-test  shows that a wrong-way include is caught (exit 0 when it is)
 """
 import pathlib
 import re
 import sys
+import tempfile
 
 # What each folder may include (besides itself). The layers, top to bottom:
 # apps > calibrate > lab > analysis > io > coupling > core + kernels.
@@ -13,7 +15,7 @@ ALLOWED = {
     "apps": {"calibrate", "lab", "analysis", "io", "coupling", "core", "kernels"},
     "calibrate": {"lab", "analysis", "io", "core"},
     "lab": {"analysis", "io", "coupling", "core", "kernels"},
-    "analysis": {"io", "core"},
+    "analysis": {"core"},
     "io": {"core"},
     "coupling": {"core", "kernels"},
     "core": {"kernels"},
@@ -50,7 +52,25 @@ def violations(root):
                     yield f'{where}: #include "{target}": {folder}/ may not include the time loop'
 
 
+def self_test():
+    """A tree with one include that goes up (kernels/ -> lab/) and one that goes down."""
+    with tempfile.TemporaryDirectory() as tmp:
+        root = pathlib.Path(tmp)
+        for folder in ALLOWED:
+            (root / folder).mkdir()
+        (root / "lab" / "laboratory.hpp").write_text('#include "kernels/walls.hpp"\n')
+        (root / "kernels" / "walls.hpp").write_text('#include "core/particles.hpp"\n#include "lab/laboratory.hpp"\n')
+        found = list(violations(root))
+    for v in found:
+        print("self-test found:", v)
+    ok = len(found) == 1 and "kernels/walls.hpp:2" in found[0] and "may not include lab/" in found[0]
+    print("check_layers self-test:", "the wrong-way include is caught" if ok else "FAILED")
+    return 0 if ok else 1
+
+
 def main():
+    if sys.argv[1:] == ["--self-test"]:
+        return self_test()
     root = pathlib.Path(sys.argv[1] if len(sys.argv) > 1 else pathlib.Path(__file__).resolve().parent.parent)
     found = list(violations(root))
     for v in found:

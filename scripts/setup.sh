@@ -116,7 +116,8 @@ else
   build_kokkos serial
   build_kokkos openmp -DKokkos_ENABLE_OPENMP=ON
   build_fjdem "$repo/build/serial" "$cache/kokkos-serial"
-  build_fjdem "$repo/build/openmp" "$cache/kokkos-openmp" -DFJDEM_SERIAL_REFERENCE="$repo/build/serial/fjdem"
+  build_fjdem "$repo/build/openmp" "$cache/kokkos-openmp" -DFJDEM_SERIAL_REFERENCE="$repo/build/serial/fjdem" \
+    -DFJDEM_CHECK_HEADERS=OFF  # the Serial build checks the headers
   nvcc=$(find_nvcc)
   cuda_check=${FJDEM_CUDA_CHECK:-auto}
   if [ "$cuda_check" = 0 ]; then

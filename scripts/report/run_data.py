@@ -2,7 +2,7 @@
 import h5py
 import numpy as np
 
-# core/analysis.cpp, damage_stage_names(): the six stages in order (docs/damage-stages.md).
+# analysis/curve.cpp, damage_stage_names(): the six stages in order (docs/damage-stages.md).
 STAGE_NAMES = ["compaction", "elastic (early)", "elastic (middle)", "elastic (late)",
                "accelerated cracking", "post-peak failure"]
 

@@ -17,6 +17,7 @@
 #include "analysis/bvalue.hpp"
 #include "analysis/fabric.hpp"
 #include "io/output.hpp"
+#include "io/run_tables.hpp"
 #include "tests/support.hpp"
 
 using namespace fjdem;

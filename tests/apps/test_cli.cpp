@@ -12,6 +12,7 @@
 #include <string>
 
 #include "calibrate/calibration.hpp"
+#include "io/run_tables.hpp"
 #include "tests/support.hpp"
 
 namespace fs = std::filesystem;
@@ -162,8 +163,9 @@ TEST_CASE("fjdem calibrate writes a fragment that, with the scene, reproduces th
   r = run("run " + scene + " --quiet --set-file " + (dir / "cal_fragment.toml").string() + " --set specimen.load_from='\"" +
           (dir / "cal_runs" / "full_specimen.h5").string() + "\"' --output " + (dir / "again.h5").string());
   REQUIRE(r.code == 0);
-  const double again = fjdem::summary_value(r.output, "E (tangent, 40-60% peak) [MPa]") * 1e6;
-  REQUIRE(std::isfinite(again));  // the summary has the line
+  const auto row = fjdem::read_table((dir / "again.h5").string(), "curve_analysis");
+  REQUIRE(row.count("modulus") == 1);
+  const double again = row.at("modulus").back();
   CHECK(again == Approx(reported).epsilon(1e-3));
   fs::remove_all(dir);
 }

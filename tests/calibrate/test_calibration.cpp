@@ -41,7 +41,7 @@ SecantOptions synthetic_options() {
   o.lower = {0.5e9, 0.1, 1e6};
   o.upper = {20e9, 1.0, 200e6};
   o.tolerance = {1e-4, 1e-4, 1e-4};  // far tighter than 5 %, to test convergence to the answer
-  // The scaling laws of the calibration (core/calibration.cpp prior_sensitivity), not the model's
+  // The scaling laws of the calibration (calibrate/calibration.cpp prior_sensitivity), not the model's
   // own exponents: the solver must correct them.
   o.prior = {1.0, 1.5, 0.0,   // E
              1.0, 2.7, 0.0,   // E0

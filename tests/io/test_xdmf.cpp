@@ -1,4 +1,4 @@
-// The XDMF file beside a run (core/xdmf.cpp) and the frames it points into: it must be well-formed
+// The XDMF file beside a run (io/xdmf.cpp) and the frames it points into: it must be well-formed
 // XML, every HDF5 dataset it names must exist with the shape and type it states, every hyperslab
 // must lie inside its dataset, and what the frames show must agree with each other.
 #include <hdf5.h>

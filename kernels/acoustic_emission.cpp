@@ -1,0 +1,342 @@
+// Acoustic emission on the device: the kernels of kernels/acoustic_emission.hpp, compiled once
+// for Dim = 2 and 3.
+#include "kernels/acoustic_emission.hpp"
+
+#include <algorithm>
+#include <string>
+#include <vector>
+
+#include "core/errors.hpp"
+#include "core/state_archive.hpp"
+
+namespace fjdem {
+
+namespace detail {
+
+// Free slots popped from the end: slot 0 first. A free function because nvcc refuses device
+// lambdas inside constructors.
+template <class Events>
+void init_free_slots(const Events& ev, int capacity) {
+  Kokkos::parallel_for("ae_init", Kokkos::RangePolicy<>(0, 1), KOKKOS_LAMBDA(int) {
+    for (int s = 0; s < capacity; ++s) ev.free_list(s) = capacity - 1 - s;
+    ev.counters(detail::kFree) = capacity;
+  });
+}
+
+}  // namespace detail
+
+template <int Dim>
+void merge_cracks_into_events(const AeEventStore<Dim>& ev, const AeParams& params, const Particles<Dim>& p,
+                              const ContactStore<Dim>& cs, const CrackBuffer<Dim>& cb, long step, double dt) {
+  namespace d = detail;
+  auto radius = p.radius;
+  const int crack_capacity = cb.capacity;
+  Kokkos::parallel_for("ae_merge_cracks", Kokkos::RangePolicy<>(0, 1), KOKKOS_LAMBDA(int) {
+    auto& counter = ev.counters;
+    if (counter(d::kOverflow) != 0) return;  // the host stops the run at its next drain
+    // Close: an event is active while fewer than window_steps steps have passed since its last crack.
+    int kept = 0;
+    for (int i = 0; i < counter(d::kActive); ++i) {
+      const int s = ev.active_list(i);
+      if (step - ev.last_crack_step(s) >= ev.window_steps(s)) {
+        ev.finished_list(counter(d::kFinished)++) = s;
+      } else {
+        ev.active_list(kept++) = s;
+      }
+    }
+    counter(d::kActive) = kept;
+
+    const int recorded = cb.count() < crack_capacity ? cb.count() : crack_capacity;
+    const int from = static_cast<int>(counter(d::kCrackCursor));
+    const int n = recorded - from;
+    for (int k = 0; k < n; ++k) {
+      const int slot = from + k;
+      int j = k;
+      while (j > 0 && crack_before<Dim>(cb, slot, ev.crack_order(j - 1))) {
+        ev.crack_order(j) = ev.crack_order(j - 1);
+        --j;
+      }
+      ev.crack_order(j) = slot;
+    }
+    counter(d::kCrackCursor) = recorded;
+
+    for (int k = 0; k < n; ++k) {
+      const int c = ev.crack_order(k);
+      const int a = cb.where(c, 0), b = cb.where(c, 1);
+      const double reach = params.merge_radius_factor * compat::max(radius(a), radius(b));
+      Vec<Dim> position;
+      for (int i = 0; i < Dim; ++i) position[i] = cb.position(c, i);
+      // The nearest active centre within reach; ties go to the older event.
+      int target = -1;
+      double nearest = reach * reach;
+      for (int i = 0; i < counter(d::kActive); ++i) {
+        const int s = ev.active_list(i);
+        const double cracks = ev.tension_cracks(s) + ev.shear_cracks(s);
+        double d2 = 0.0;
+        for (int q = 0; q < Dim; ++q) {
+          const double dx = position[q] - ev.position_sum(s, q) / cracks;
+          d2 += dx * dx;
+        }
+        if (d2 < nearest || (target < 0 && d2 == nearest)) {
+          target = s;
+          nearest = d2;
+        }
+      }
+      // A full event (its source particles would pass kAeMaxSources) closes here; the crack
+      // starts a new event at the same place.
+      if (target >= 0 && ev.source_count(target) + new_sources<Dim>(ev, target, a, b) > kAeMaxSources) {
+        int kept_open = 0;
+        for (int i = 0; i < counter(d::kActive); ++i)
+          if (ev.active_list(i) != target) ev.active_list(kept_open++) = ev.active_list(i);
+        counter(d::kActive) = kept_open;
+        ev.finished_list(counter(d::kFinished)++) = target;
+        target = -1;
+      }
+      if (target < 0) {
+        if (counter(d::kFree) == 0) {
+          counter(d::kOverflow) |= d::kEventsFull;
+          return;
+        }
+        target = ev.free_list(--counter(d::kFree));
+        ev.id(target) = counter(d::kNextId)++;
+        ev.first_step(target) = cb.step(c);
+        ev.first_time(target) = cb.time(c);
+        ev.peak_step(target) = cb.step(c);
+        ev.peak_time(target) = cb.time(c);
+        for (int q = 0; q < Dim; ++q) ev.position_sum(target, q) = 0.0;
+        ev.tension_cracks(target) = ev.shear_cracks(target) = ev.source_count(target) = 0;
+        for (int q = 0; q < kAeTensorSize; ++q) ev.best_tensor(target, q) = 0.0;
+        ev.best_m0(target) = 0.0;
+        ev.active_list(counter(d::kActive)++) = target;
+      }
+      for (int q = 0; q < Dim; ++q) ev.position_sum(target, q) += position[q];
+      (cb.type(c) == kTensionCrack ? ev.tension_cracks(target) : ev.shear_cracks(target)) += 1;
+      ev.last_crack_step(target) = step;
+      int window = params.duration_steps;
+      if (params.s_wave_speed > 0.0 && dt > 0.0) {
+        const double steps = reach / (params.s_wave_speed * dt);
+        window = static_cast<int>(steps);
+        if (window < steps) ++window;  // ceil
+        if (window < 1) window = 1;
+      }
+      ev.window_steps(target) = window;
+      add_source<Dim>(ev, cs, target, a);
+      add_source<Dim>(ev, cs, target, b);
+    }
+  });
+}
+
+template <int Dim>
+void accumulate_moment_tensors(const AeEventStore<Dim>& ev, const Particles<Dim>& p, const ContactStore<Dim>& cs,
+                               long step, double time) {
+  namespace d = detail;
+  constexpr int kPartners = kAeMaxPartners<Dim>;
+  auto x = p.x;
+  auto radius = p.radius;
+  Kokkos::parallel_for("ae_source_tensors", ev.capacity * kAeMaxSources, KOKKOS_LAMBDA(int item) {
+    const int i = item / kAeMaxSources, k = item % kAeMaxSources;
+    if (i >= ev.counters(d::kActive)) return;
+    const int s = ev.active_list(i);
+    if (k >= ev.source_count(s)) return;
+    const int src = ev.source(s, k);
+    const double cracks = ev.tension_cracks(s) + ev.shear_cracks(s);
+    Vec<Dim> centre;
+    for (int q = 0; q < Dim; ++q) centre[q] = ev.position_sum(s, q) / cracks;
+    double m[kAeTensorSize] = {0, 0, 0, 0, 0, 0};
+    const int stored = ev.partner_count(s, k);
+    unsigned long long matched = 0;  // bit j: stored contact j is still listed
+    for (int e = cs.particle_start(src); e < cs.particle_start(src + 1); ++e) {
+      const int c = cs.particle_entries(e) >> 1;
+      const bool is_second = cs.particle_entries(e) & 1;
+      const int other = is_second ? cs.first(c) : cs.second(c);
+      Vec<Dim> df = load<Dim>(cs.force_on_second, c);
+      if (is_second) df = -df;
+      for (int j = 0; j < stored; ++j) {
+        if (ev.partner(s, k * kPartners + j) != other) continue;
+        for (int q = 0; q < Dim; ++q) df[q] -= ev.reference_force(s, k * kPartners + j, q);
+        matched |= 1ull << j;
+        break;
+      }
+      const int lo = src < other ? src : other, hi = src < other ? other : src;
+      const Vec<Dim> point = d::contact_point<Dim>(load<Dim>(x, lo), radius(lo), load<Dim>(x, hi), radius(hi));
+      add_force_dipole<Dim>(df, point - centre, m);
+    }
+    for (int j = 0; j < stored; ++j) {
+      if (matched & (1ull << j)) continue;
+      const int other = ev.partner(s, k * kPartners + j);
+      Vec<Dim> df;
+      for (int q = 0; q < Dim; ++q) df[q] = -ev.reference_force(s, k * kPartners + j, q);
+      const int lo = src < other ? src : other, hi = src < other ? other : src;
+      const Vec<Dim> point = d::contact_point<Dim>(load<Dim>(x, lo), radius(lo), load<Dim>(x, hi), radius(hi));
+      add_force_dipole<Dim>(df, point - centre, m);
+    }
+    for (int q = 0; q < kAeTensorSize; ++q) ev.partial(s, k, q) = m[q];
+  });
+  Kokkos::parallel_for("ae_event_tensors", ev.capacity, KOKKOS_LAMBDA(int i) {
+    if (i >= ev.counters(d::kActive)) return;
+    const int s = ev.active_list(i);
+    double m[kAeTensorSize] = {0, 0, 0, 0, 0, 0};
+    for (int k = 0; k < ev.source_count(s); ++k)
+      for (int q = 0; q < kAeTensorSize; ++q) m[q] += ev.partial(s, k, q);
+    const double m0 = scalar_moment_of(m);
+    if (m0 > ev.best_m0(s)) {
+      ev.best_m0(s) = m0;
+      for (int q = 0; q < kAeTensorSize; ++q) ev.best_tensor(s, q) = m[q];
+      ev.peak_step(s) = step;
+      ev.peak_time(s) = time;
+    }
+  });
+}
+
+template <int Dim>
+AcousticEmission<Dim>::AcousticEmission(const AeParams& params, int crack_capacity)
+    : params_(params), events_(params.event_capacity, crack_capacity) {
+  detail::init_free_slots(events_, params.event_capacity);
+}
+
+template <int Dim>
+template <class Visit>
+void AcousticEmission<Dim>::for_each_view(Visit&& visit) const {
+  const auto& e = events_;
+  visit("counters", e.counters);
+  visit("active_list", e.active_list);
+  visit("finished_list", e.finished_list);
+  visit("free_list", e.free_list);
+  visit("id", e.id);
+  visit("first_step", e.first_step);
+  visit("last_crack_step", e.last_crack_step);
+  visit("peak_step", e.peak_step);
+  visit("first_time", e.first_time);
+  visit("peak_time", e.peak_time);
+  visit("window_steps", e.window_steps);
+  visit("position_sum", e.position_sum);
+  visit("tension_cracks", e.tension_cracks);
+  visit("shear_cracks", e.shear_cracks);
+  visit("source_count", e.source_count);
+  visit("source", e.source);
+  visit("partner_count", e.partner_count);
+  visit("partner", e.partner);
+  visit("reference_force", e.reference_force);
+  visit("best_tensor", e.best_tensor);
+  visit("best_m0", e.best_m0);
+}
+
+template <int Dim>
+void AcousticEmission<Dim>::save_checkpoint(StateWriter& w) const {
+  for_each_view([&](const char* name, const auto& view) { w.view(name, view); });
+  w.value("maybe_active", maybe_active_);
+  w.value("peak_held", peak_held_);
+}
+
+template <int Dim>
+void AcousticEmission<Dim>::load_checkpoint(StateReader& r) {
+  for_each_view([&](const char* name, const auto& view) { r.view_into(name, view); });
+  maybe_active_ = r.flag("maybe_active");
+  peak_held_ = static_cast<int>(r.integer("peak_held"));
+}
+
+template <int Dim>
+void AcousticEmission<Dim>::after_forces(const Particles<Dim>& p, const ContactStore<Dim>& cs,
+                                         const CrackBuffer<Dim>& cb, bool new_cracks, long step, double time,
+                                         double dt) {
+  if (new_cracks) maybe_active_ = true;
+  if (!maybe_active_) return;
+  merge_cracks_into_events<Dim>(events_, params_, p, cs, cb, step, dt);
+  accumulate_moment_tensors<Dim>(events_, p, cs, step, time);
+}
+
+template <int Dim>
+void AcousticEmission<Dim>::crack_buffer_cleared() {
+  Kokkos::deep_copy(Kokkos::subview(events_.counters, static_cast<int>(detail::kCrackCursor)), 0L);
+}
+
+template <int Dim>
+std::vector<AeEventRecord> AcousticEmission<Dim>::drain(bool all) {
+  namespace d = detail;
+  auto ev = events_;
+  if (all) {
+    Kokkos::parallel_for("ae_finish_all", Kokkos::RangePolicy<>(0, 1), KOKKOS_LAMBDA(int) {
+      for (int i = 0; i < ev.counters(d::kActive); ++i) ev.finished_list(ev.counters(d::kFinished)++) = ev.active_list(i);
+      ev.counters(d::kActive) = 0;
+    });
+  }
+  auto counters = Kokkos::create_mirror_view(events_.counters);
+  Kokkos::deep_copy(counters, events_.counters);
+  check_overflow(counters(d::kOverflow));
+  maybe_active_ = counters(d::kActive) > 0;
+  // Slots are freed only here, so the count held now is the largest since the last drain.
+  peak_held_ = std::max(peak_held_, static_cast<int>(counters(d::kActive) + counters(d::kFinished)));
+  const int n = static_cast<int>(counters(d::kFinished));
+  std::vector<AeEventRecord> out;
+  if (n == 0) return out;
+  Kokkos::parallel_for("ae_pack_finished", n, KOKKOS_LAMBDA(int r) {
+    const int s = ev.finished_list(r);
+    auto row = Kokkos::subview(ev.staging, r, Kokkos::ALL());
+    row(d::kId) = static_cast<double>(ev.id(s));
+    row(d::kFirstStep) = static_cast<double>(ev.first_step(s));
+    row(d::kLastCrackStep) = static_cast<double>(ev.last_crack_step(s));
+    row(d::kPeakStep) = static_cast<double>(ev.peak_step(s));
+    row(d::kFirstTime) = ev.first_time(s);
+    row(d::kPeakTime) = ev.peak_time(s);
+    const double cracks = ev.tension_cracks(s) + ev.shear_cracks(s);
+    for (int q = 0; q < 3; ++q) row(d::kCentre + q) = q < Dim ? ev.position_sum(s, q) / cracks : 0.0;
+    for (int q = 0; q < kAeTensorSize; ++q) row(d::kTensorField + q) = ev.best_tensor(s, q);
+    row(d::kM0) = ev.best_m0(s);
+    row(d::kTension) = ev.tension_cracks(s);
+    row(d::kShear) = ev.shear_cracks(s);
+    row(d::kSources) = ev.source_count(s);
+  });
+  auto rows = Kokkos::subview(events_.staging, std::make_pair(0, n), Kokkos::ALL());
+  auto host = Kokkos::create_mirror_view(rows);
+  Kokkos::deep_copy(host, rows);
+  Kokkos::parallel_for("ae_free_finished", Kokkos::RangePolicy<>(0, 1), KOKKOS_LAMBDA(int) {
+    for (int r = 0; r < ev.counters(d::kFinished); ++r) ev.free_list(ev.counters(d::kFree)++) = ev.finished_list(r);
+    ev.counters(d::kFinished) = 0;
+  });
+  out.resize(n);
+  for (int r = 0; r < n; ++r) {
+    AeEventRecord& e = out[r];
+    e.id = static_cast<long>(host(r, d::kId));
+    e.first_step = static_cast<long>(host(r, d::kFirstStep));
+    e.last_crack_step = static_cast<long>(host(r, d::kLastCrackStep));
+    e.peak_step = static_cast<long>(host(r, d::kPeakStep));
+    e.first_time = host(r, d::kFirstTime);
+    e.peak_time = host(r, d::kPeakTime);
+    for (int q = 0; q < 3; ++q) e.centre[q] = host(r, d::kCentre + q);
+    for (int q = 0; q < kAeTensorSize; ++q) e.tensor[q] = host(r, d::kTensorField + q);
+    e.m0 = host(r, d::kM0);
+    e.tension_cracks = static_cast<int>(host(r, d::kTension));
+    e.shear_cracks = static_cast<int>(host(r, d::kShear));
+    e.sources = static_cast<int>(host(r, d::kSources));
+  }
+  // Events close in window order, not creation order; the catalogue is in creation order.
+  std::sort(out.begin(), out.end(), [](const AeEventRecord& a, const AeEventRecord& b) { return a.id < b.id; });
+  return out;
+}
+
+template <int Dim>
+void AcousticEmission<Dim>::check_overflow(long bits) const {
+  if (bits & detail::kEventsFull)
+    throw RuntimeError("acoustic emission: more than acoustic_emission.event_capacity = " +
+                       std::to_string(params_.event_capacity) +
+                       " events open or waiting at once; raise it (or sample more often, output.sample_interval)");
+  if (bits & detail::kSourcesFull)
+    throw RuntimeError("acoustic emission: internal error, an event gathered more than " +
+                       std::to_string(kAeMaxSources) + " source particles (kAeMaxSources)");
+  if (bits & detail::kPartnersFull)
+    throw RuntimeError("acoustic emission: a source particle has more than " +
+                       std::to_string(kAeMaxPartners<Dim>) + " force-carrying contacts (kAeMaxPartners)");
+}
+
+template void merge_cracks_into_events<2>(const AeEventStore<2>&, const AeParams&, const Particles<2>&,
+                                          const ContactStore<2>&, const CrackBuffer<2>&, long, double);
+template void merge_cracks_into_events<3>(const AeEventStore<3>&, const AeParams&, const Particles<3>&,
+                                          const ContactStore<3>&, const CrackBuffer<3>&, long, double);
+template void accumulate_moment_tensors<2>(const AeEventStore<2>&, const Particles<2>&, const ContactStore<2>&, long,
+                                           double);
+template void accumulate_moment_tensors<3>(const AeEventStore<3>&, const Particles<3>&, const ContactStore<3>&, long,
+                                           double);
+template class AcousticEmission<2>;
+template class AcousticEmission<3>;
+
+}  // namespace fjdem
