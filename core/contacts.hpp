@@ -6,6 +6,7 @@
 #pragma once
 #include <Kokkos_Core.hpp>
 #include <string>
+#include <type_traits>
 
 #include "core/vec.hpp"
 
@@ -35,6 +36,27 @@ struct ContactStore {
   // Per-particle gather list: entries of particle i are particle_entries(particle_start(i) ..
   // particle_start(i+1)-1), each 2*contact + side (side 0: first, 1: second), sorted.
   Kokkos::View<int*> particle_start, particle_entries;
+
+  // What a rebuild does to a field: the list is rebuilt, history carried over by
+  // previous_index, results re-sized (they are rewritten every step).
+  enum class Role { kList, kHistory, kResult };
+  // Every field by its name and role, once: the remap after a rebuild and checkpoint save and
+  // load walk this list. visit(name, view, role).
+  template <class Self, class Visit>
+  static void visit_fields(Self& s, Visit&& visit) {
+    visit("row_start", s.row_start, Role::kList);
+    visit("first", s.first, Role::kList);
+    visit("second", s.second, Role::kList);
+    visit("previous_index", s.previous_index, Role::kList);
+    visit("shear_force", s.shear_force, Role::kHistory);
+    visit("force_on_second", s.force_on_second, Role::kResult);
+    visit("moment_on_first", s.moment_on_first, Role::kResult);
+    visit("moment_on_second", s.moment_on_second, Role::kResult);
+    visit("elastic_energy", s.elastic_energy, Role::kResult);
+    visit("touching", s.touching, Role::kResult);
+    visit("particle_start", s.particle_start, Role::kList);
+    visit("particle_entries", s.particle_entries, Role::kList);
+  }
 };
 
 }  // namespace fjdem
@@ -75,18 +97,18 @@ View remap_rows(const View& old, const Kokkos::View<int*>& previous, const char*
 // After a rebuild: carries the history and sizes the result arrays to the new list.
 template <int Dim>
 void remap_contact_history(ContactStore<Dim>& s) {
+  using Role = typename ContactStore<Dim>::Role;
   const int n = s.count;
-  s.shear_force = remap_rows(s.shear_force, s.previous_index, "shear_force");
-  if (n > s.capacity) {
-    // Results are rewritten every step; grow with slack so small rebuilds do not reallocate.
-    const int cap = n + n / 4 + 16;
-    s.force_on_second = typename ContactStore<Dim>::Vectors("force_on_second", cap);
-    s.moment_on_first = typename ContactStore<Dim>::Spins("moment_on_first", cap);
-    s.moment_on_second = typename ContactStore<Dim>::Spins("moment_on_second", cap);
-    s.elastic_energy = Kokkos::View<double*>("elastic_energy", cap);
-    s.touching = Kokkos::View<int*>("touching", cap);
-    s.capacity = cap;
-  }
+  // Results are rewritten every step; grow with slack so small rebuilds do not reallocate.
+  const bool grow = n > s.capacity;
+  const int cap = n + n / 4 + 16;
+  const auto previous = s.previous_index;
+  ContactStore<Dim>::visit_fields(s, [&](const char* name, auto& view, Role role) {
+    using View = std::decay_t<decltype(view)>;
+    if (role == Role::kHistory) view = remap_rows(view, previous, name);
+    if (role == Role::kResult && grow) view = View(std::string(name), cap);
+  });
+  if (grow) s.capacity = cap;
 }
 
 }  // namespace fjdem

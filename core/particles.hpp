@@ -41,6 +41,21 @@ struct Particles {
         x("x", n), v("v", n), force("force", n),
         omega("omega", n), moment("moment", n),
         radius("radius", n), mass("mass", n), inertia("inertia", n), fixed("fixed", n) {}
+
+  // Every field by its name, once (Cabana's member list): checkpoints save and load this list,
+  // frames pick from it by name. Self is Particles or const Particles; visit(name, view).
+  template <class Self, class Visit>
+  static void visit_fields(Self& p, Visit&& visit) {
+    visit("x", p.x);
+    visit("v", p.v);
+    visit("force", p.force);
+    visit("omega", p.omega);
+    visit("moment", p.moment);
+    visit("radius", p.radius);
+    visit("mass", p.mass);
+    visit("inertia", p.inertia);
+    visit("fixed", p.fixed);
+  }
 };
 
 // Fills mass and inertia from radius and density.

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <tuple>
+#include <type_traits>
 #include <sstream>
 
 #include "core/state_archive.hpp"
@@ -588,15 +589,7 @@ void Simulation<Dim>::save_state(StateWriter& w) const {
     const auto& p = particles_;
     auto g = w.group("particles");
     w.value("count", p.count);
-    w.view("x", p.x);
-    w.view("v", p.v);
-    w.view("force", p.force);
-    w.view("omega", p.omega);
-    w.view("moment", p.moment);
-    w.view("radius", p.radius);
-    w.view("mass", p.mass);
-    w.view("inertia", p.inertia);
-    w.view("fixed", p.fixed);
+    Particles<Dim>::visit_fields(p, [&w](const char* name, const auto& view) { w.view(name, view); });
   }
   {
     // The list itself, not only its history: a list rebuilt at the restart would order (and so
@@ -605,18 +598,7 @@ void Simulation<Dim>::save_state(StateWriter& w) const {
     auto g = w.group("contacts");
     w.value("count", c.count);
     w.value("capacity", c.capacity);
-    w.view("row_start", c.row_start);
-    w.view("first", c.first);
-    w.view("second", c.second);
-    w.view("previous_index", c.previous_index);
-    w.view("shear_force", c.shear_force);
-    w.view("force_on_second", c.force_on_second);
-    w.view("moment_on_first", c.moment_on_first);
-    w.view("moment_on_second", c.moment_on_second);
-    w.view("elastic_energy", c.elastic_energy);
-    w.view("touching", c.touching);
-    w.view("particle_start", c.particle_start);
-    w.view("particle_entries", c.particle_entries);
+    ContactStore<Dim>::visit_fields(c, [&w](const char* name, const auto& view, auto) { w.view(name, view); });
   }
   {
     auto g = w.group("neighbors");
@@ -658,12 +640,7 @@ void Simulation<Dim>::save_state(StateWriter& w) const {
   }
   if (config_.flat_joints) {
     auto g = w.group("flat_joints");
-    w.view("is_joint", joints_.is_joint);
-    w.view("frame", joints_.frame);
-    w.view("state", joints_.state);
-    w.view("gap", joints_.gap);
-    w.view("normal_force", joints_.normal_force);
-    w.view("shear_force", joints_.shear_force);
+    FlatJointStore<Dim>::visit_fields(joints_, [&w](const char* name, const auto& view) { w.view(name, view); });
     // Cracks not yet drained (the driver drains at its samples; a checkpoint may fall between).
     auto c = w.group("cracks");
     int count = 0;
@@ -710,34 +687,16 @@ void Simulation<Dim>::load_state(StateReader& r) {
     auto g = r.group("particles");
     if (r.integer("count") != p.count)
       r.fail("holds " + std::to_string(r.integer("count")) + " particles, this run has " + std::to_string(p.count));
-    r.view_into("x", p.x);
-    r.view_into("v", p.v);
-    r.view_into("force", p.force);
-    r.view_into("omega", p.omega);
-    r.view_into("moment", p.moment);
-    r.view_into("radius", p.radius);
-    r.view_into("mass", p.mass);
-    r.view_into("inertia", p.inertia);
-    r.view_into("fixed", p.fixed);
+    Particles<Dim>::visit_fields(p, [&r](const char* name, const auto& view) { r.view_into(name, view); });
   }
   {
-    using Store = ContactStore<Dim>;
     auto& c = contacts_;
     auto g = r.group("contacts");
     c.count = static_cast<int>(r.integer("count"));
     c.capacity = static_cast<int>(r.integer("capacity"));
-    c.row_start = r.view<Kokkos::View<int*>>("row_start", "row_start");
-    c.first = r.view<Kokkos::View<int*>>("first", "first");
-    c.second = r.view<Kokkos::View<int*>>("second", "second");
-    c.previous_index = r.view<Kokkos::View<int*>>("previous_index", "previous_index");
-    c.shear_force = r.view<typename Store::Vectors>("shear_force", "shear_force");
-    c.force_on_second = r.view<typename Store::Vectors>("force_on_second", "force_on_second");
-    c.moment_on_first = r.view<typename Store::Spins>("moment_on_first", "moment_on_first");
-    c.moment_on_second = r.view<typename Store::Spins>("moment_on_second", "moment_on_second");
-    c.elastic_energy = r.view<Kokkos::View<double*>>("elastic_energy", "elastic_energy");
-    c.touching = r.view<Kokkos::View<int*>>("touching", "touching");
-    c.particle_start = r.view<Kokkos::View<int*>>("particle_start", "particle_start");
-    c.particle_entries = r.view<Kokkos::View<int*>>("particle_entries", "particle_entries");
+    ContactStore<Dim>::visit_fields(c, [&r](const char* name, auto& view, auto) {
+      view = r.view<std::decay_t<decltype(view)>>(name, name);
+    });
     if (c.row_start.extent(0) != static_cast<size_t>(particles_.count + 1) ||
         c.first.extent(0) != static_cast<size_t>(c.count) || c.shear_force.extent(0) != static_cast<size_t>(c.count) ||
         c.force_on_second.extent(0) != static_cast<size_t>(c.capacity))
@@ -782,12 +741,9 @@ void Simulation<Dim>::load_state(StateReader& r) {
   }
   if (config_.flat_joints) {
     auto g = r.group("flat_joints");
-    joints_.is_joint = r.view<Kokkos::View<int*>>("is_joint", "fj_is_joint");
-    joints_.frame = r.view<Kokkos::View<double**>>("frame", "fj_frame");
-    joints_.state = r.view<Kokkos::View<int**>>("state", "fj_state");
-    joints_.gap = r.view<Kokkos::View<double**>>("gap", "fj_gap");
-    joints_.normal_force = r.view<Kokkos::View<double**>>("normal_force", "fj_normal_force");
-    joints_.shear_force = r.view<Kokkos::View<double**>>("shear_force", "fj_shear_force");
+    FlatJointStore<Dim>::visit_fields(joints_, [&r](const char* name, auto& view) {
+      view = r.view<std::decay_t<decltype(view)>>(name, std::string("fj_") + name);
+    });
     if (joints_.is_joint.extent(0) != static_cast<size_t>(contacts_.count))
       r.fail("the flat joints do not match the contact list");
     auto c = r.group("cracks");

@@ -2,16 +2,15 @@
 // once for Dim = 2 and 3.
 #include "kernels/flat_joint.hpp"
 
+#include <string>
+
 namespace fjdem {
 
 template <int Dim>
 void remap_flat_joints(FlatJointStore<Dim>& j, const Kokkos::View<int*>& previous) {
-  j.is_joint = remap_rows(j.is_joint, previous, "fj_is_joint");
-  j.frame = remap_rows(j.frame, previous, "fj_frame");
-  j.state = remap_rows(j.state, previous, "fj_state");
-  j.gap = remap_rows(j.gap, previous, "fj_gap");
-  j.normal_force = remap_rows(j.normal_force, previous, "fj_normal_force");
-  j.shear_force = remap_rows(j.shear_force, previous, "fj_shear_force");
+  FlatJointStore<Dim>::visit_fields(j, [&](const char* name, auto& view) {
+    view = remap_rows(view, previous, (std::string("fj_") + name).c_str());
+  });
 }
 
 template <int Dim>

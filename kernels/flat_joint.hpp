@@ -111,6 +111,18 @@ struct FlatJointStore {
   Kokkos::View<double**> gap;           // m, notional-surface gap
   Kokkos::View<double**> normal_force;  // N, tension > 0
   Kokkos::View<double**> shear_force;   // N, Dim - 1 components per element, in the frame
+
+  // Every field by its name, once: the remap after a rebuild (all of them are history) and
+  // checkpoint save and load walk this list. visit(name, view).
+  template <class Self, class Visit>
+  static void visit_fields(Self& j, Visit&& visit) {
+    visit("is_joint", j.is_joint);
+    visit("frame", j.frame);
+    visit("state", j.state);
+    visit("gap", j.gap);
+    visit("normal_force", j.normal_force);
+    visit("shear_force", j.shear_force);
+  }
 };
 
 template <int Dim>

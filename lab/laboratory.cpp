@@ -472,8 +472,18 @@ class LaboratoryTest {
     const std::uint64_t joints = write_joint_rows();
     out_->append_row("frame_rows", {static_cast<double>(sim_.step_count()), static_cast<double>(out_->rows("cracks")),
                                     static_cast<double>(out_->rows("ae_events"))});
-    out_->append_frame(sim_.step_count(), sim_.time(),
-                       {host(p.x), host(p.v), host(p.omega), host(p.radius), host(p.force), damage});
+    // The frame's fields by name from the particles' one field list; damage is derived.
+    std::vector<std::vector<double>> fields;
+    for (const auto& field : frame_fields<Dim>()) {
+      if (field.name == "damage") {
+        fields.push_back(std::move(damage));
+        continue;
+      }
+      Particles<Dim>::visit_fields(p, [&](const char* name, const auto& view) {
+        if (field.name == name) fields.push_back(host(view));
+      });
+    }
+    out_->append_frame(sim_.step_count(), sim_.time(), fields);
     xdmf_->add_frame(*out_, sim_.step_count(), sim_.time(), joints);
     if (fabric_) {
       const RoseHistogram rose = fabric_->rose(particles_, sim_.contacts(), sim_.joints());
