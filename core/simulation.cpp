@@ -10,6 +10,7 @@
 #include "core/errors.hpp"
 #include "kernels/integrate.hpp"
 #include "core/profiling.hpp"
+#include "core/transfer.hpp"
 
 namespace fjdem {
 
@@ -20,7 +21,7 @@ double critical_time_step(const Particles<Dim>& p, const ContactStore<Dim>& s, c
   auto start = s.particle_start; auto entries = s.particle_entries;
   auto first = s.first; auto second = s.second;
   double smallest = 1e300;
-  Kokkos::parallel_reduce("critical_time_step", p.count, KOKKOS_LAMBDA(int i, double& m) {
+  reduce_to_host("critical_time_step", p.count, KOKKOS_LAMBDA(int i, double& m) {
     double kn_sum = 0.0, rot_sum = 0.0;
     for (int e = start(i); e < start(i + 1); ++e) {
       const int c = entries(e) >> 1;
@@ -53,7 +54,7 @@ template <int Dim>
 double mean_particle_radius(const Particles<Dim>& p) {
   auto radius = p.radius;
   double sum = 0.0;
-  Kokkos::parallel_reduce("mean_radius", p.count, KOKKOS_LAMBDA(int i, double& s) { s += radius(i); }, sum);
+  reduce_to_host("mean_radius", p.count, KOKKOS_LAMBDA(int i, double& s) { s += radius(i); }, sum);
   return sum / p.count;
 }
 
@@ -71,6 +72,8 @@ Simulation<Dim>::Simulation(Particles<Dim> particles, WallSet<Dim> walls, const 
   wall_partials_.active = Kokkos::View<unsigned char**>("wall_partial_active", n, kMaxWalls);
   wall_block_sums_ = Kokkos::View<double***>("wall_block_sums", (n + kWallBlock - 1) / kWallBlock, kMaxWalls,
                                              WallColumn<Dim>::kCount);
+  tallies_.wall_sums = Kokkos::View<double*>("wall_sums", kMaxWalls * WallColumn<Dim>::kCount);
+  tallies_.previous_wall_sums = Kokkos::View<double*>("previous_wall_sums", kMaxWalls * WallColumn<Dim>::kCount);
   if (config_.flat_joints) cracks_ = CrackBuffer<Dim>(config_.crack_capacity);
   if (config_.acoustic_emission) {
     if (!config_.flat_joints) throw InputError("acoustic emission needs flat joints (its sources are joint cracks)");
@@ -110,13 +113,13 @@ JointCounts Simulation<Dim>::joint_counts() const {
   int joints = 0, bonded_joints = 0;
   long bonded = 0;
   const int n = static_cast<int>(is_joint.extent(0));
-  Kokkos::parallel_reduce("joint_counts", n, KOKKOS_LAMBDA(int c, int& j, int& bj) {
+  reduce_to_host("joint_counts", n, KOKKOS_LAMBDA(int c, int& j, int& bj) {
     if (!is_joint(c)) return;
     ++j;
     for (int e = 0; e < elements; ++e)
       if (state(c, e) == kBonded) { ++bj; break; }
   }, joints, bonded_joints);
-  Kokkos::parallel_reduce("bonded_elements", n, KOKKOS_LAMBDA(int c, long& b) {
+  reduce_to_host("bonded_elements", n, KOKKOS_LAMBDA(int c, long& b) {
     if (!is_joint(c)) return;
     for (int e = 0; e < elements; ++e) b += state(c, e) == kBonded;
   }, bonded);
@@ -178,16 +181,16 @@ std::vector<Crack> Simulation<Dim>::drain_cracks() {
   std::vector<Crack> out;
   if (!config_.flat_joints) return out;
   int count = 0;
-  Kokkos::deep_copy(count, cracks_.count);
+  copy_to_host(count, cracks_.count);
   if (count == 0) return out;
   if (count > cracks_.capacity)
     throw RuntimeError(std::to_string(count) + " cracks between two drains exceed the crack buffer (" +
                        std::to_string(cracks_.capacity) + "): sample more often (output.sample_interval)");
-  auto step = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), cracks_.step);
-  auto time = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), cracks_.time);
-  auto type = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), cracks_.type);
-  auto position = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), cracks_.position);
-  auto where = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), cracks_.where);
+  auto step = mirror_on_host(cracks_.step);
+  auto time = mirror_on_host(cracks_.time);
+  auto type = mirror_on_host(cracks_.type);
+  auto position = mirror_on_host(cracks_.position);
+  auto where = mirror_on_host(cracks_.where);
   out.resize(count);
   for (int k = 0; k < count; ++k) {
     Crack& c = out[k];
@@ -243,7 +246,7 @@ void Simulation<Dim>::attach_membrane(std::shared_ptr<MembraneHook<Dim>> membran
   membrane_->attach(particles_, neighbors_.skin());
   update_time_step();
   evaluate_forces(0.0);
-  energy_.initial += membrane_load_.elastic;  // the membrane's contacts at the start
+  energy_.initial += membrane_load().elastic;  // the membrane's contacts at the start
 }
 
 namespace {
@@ -283,7 +286,7 @@ void Simulation<Dim>::check_state() const {
   // and a NaN position (where a NaN force lands one step later) before the NaN forces it spreads.
   const long n = particles_.count;
   long first = 0;
-  Kokkos::parallel_reduce("fault_scan", particles_.count, KOKKOS_LAMBDA(int i, long& m) {
+  reduce_to_host("fault_scan", particles_.count, KOKKOS_LAMBDA(int i, long& m) {
     int q = -1;
     for (int k = 0; k < Dim && q < 0; ++k) if (!compat::isfinite(x(i, k))) q = kFaultX;
     for (int k = 0; k < Dim && q < 0; ++k) if (!compat::isfinite(v(i, k))) q = kFaultV;
@@ -297,7 +300,7 @@ void Simulation<Dim>::check_state() const {
   if (first != none) {
     const int q = static_cast<int>(first / n), i = static_cast<int>(first % n);
     auto row = [i](const auto& view) {
-      return Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), Kokkos::subview(view, i, Kokkos::ALL()));
+      return mirror_on_host(Kokkos::subview(view, i, Kokkos::ALL()));
     };
     std::ostringstream msg;
     msg.precision(6);
@@ -318,10 +321,11 @@ void Simulation<Dim>::check_state() const {
   // In exact arithmetic kinetic <= initial + work in (elastic energy and losses are >= 0), so a
   // kinetic energy several times the energy put in was made by the integration: a blow-up.
   const double kinetic = kinetic_energy(particles_);
+  sync_energy();
   const double put_in = std::max(0.0, energy_.initial + energy_.wall_work + energy_.gravity_work);
   if (!(kinetic > config_.kinetic_energy_factor * put_in)) return;
   Kokkos::MaxLoc<double, int>::value_type fastest;
-  Kokkos::parallel_reduce("fastest_particle", particles_.count, KOKKOS_LAMBDA(int p, Kokkos::MaxLoc<double, int>::value_type& m) {
+  reduce_to_host("fastest_particle", particles_.count, KOKKOS_LAMBDA(int p, Kokkos::MaxLoc<double, int>::value_type& m) {
     double v2 = 0.0;
     for (int k = 0; k < Dim; ++k) v2 += v(p, k) * v(p, k);
     if (v2 > m.val || (v2 == m.val && p < m.loc)) { m.val = v2; m.loc = p; }
@@ -332,7 +336,7 @@ void Simulation<Dim>::check_state() const {
       << " J is above faults.kinetic_energy_factor = " << config_.kinetic_energy_factor
       << " times the energy put in (initial + work of walls and gravity, " << put_in << " J); fastest: particle "
       << fastest.loc << " at " << std::sqrt(fastest.val) << " m/s, x = "
-      << components(Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), Kokkos::subview(x, fastest.loc, Kokkos::ALL())), "m")
+      << components(mirror_on_host(Kokkos::subview(x, fastest.loc, Kokkos::ALL())), "m")
       << "; the run is unstable (time step, loading speed or walls)";
   throw RuntimeError(msg.str());
 }
@@ -340,44 +344,125 @@ void Simulation<Dim>::check_state() const {
 template <int Dim>
 void Simulation<Dim>::evaluate_forces(double dt) {
   if (config_.flat_joints) {
-    const auto lost = compute_contacts_with_joints(particles_, contacts_, joints_, cracks_, config_.joint_law,
-                                                   config_.law, dt, step_ + (dt > 0.0 ? 1 : 0), time_ + dt);
-    energy_.slip_and_viscous += lost.v[kSlipLoss];
-    energy_.bond_breakage += lost.v[kBreakageLoss];
-    cracks_since_ae_ |= lost.v[kCracksFormed] > 0.0;
+    compute_contacts_with_joints(particles_, contacts_, joints_, cracks_, config_.joint_law, config_.law, dt,
+                                 step_ + (dt > 0.0 ? 1 : 0), time_ + dt, tallies_.joint_lost);
   } else {
-    energy_.slip_and_viscous += compute_linear_contacts(particles_, contacts_, config_.law, dt);
+    compute_linear_contacts(particles_, contacts_, config_.law, dt, tallies_.linear_lost);
   }
   Vec<Dim> gravity;
   for (int k = 0; k < Dim; ++k) gravity[k] = config_.gravity[k];
   gather_contact_forces(particles_, contacts_, gravity);
-  wall_loads_.assign(walls_.count, WallLoad<Dim>{});
   // The membrane's sums take the slot after the walls and are reduced with theirs.
-  const int slots = walls_.count + (membrane_ ? 1 : 0);
-  if (slots == 0) return;
-  if (walls_.count > 0) add_wall_forces(particles_, walls_, config_.law, dt, wall_shear_, wall_partials_);
-  if (membrane_) {
-    const ProfilingRegion region(kMembraneRegion);
-    membrane_->add_forces(particles_, config_.law, dt, wall_partials_, walls_.count);
+  const int slots = wall_slots();
+  std::swap(tallies_.wall_sums, tallies_.previous_wall_sums);
+  if (slots > 0) {
+    if (walls_.count > 0) add_wall_forces(particles_, walls_, config_.law, dt, wall_shear_, wall_partials_);
+    if (membrane_) {
+      const ProfilingRegion region(kMembraneRegion);
+      membrane_->add_forces(particles_, config_.law, dt, wall_partials_, walls_.count);
+    }
+    sum_wall_partials(wall_partials_, wall_block_sums_, particles_.count, slots, tallies_.wall_sums);
   }
-  const auto sums = sum_wall_partials(wall_partials_, wall_block_sums_, particles_.count, slots);
+  tally_forces(slots);
+  loads_on_host_ = false;
+  energy_on_host_ = false;
+  if (ae_ && config_.flat_joints) {  // the one read-back a step with acoustic emission adds
+    DissipationSums lost;
+    copy_to_host(lost, tallies_.joint_lost);
+    cracks_since_ae_ |= lost.v[kCracksFormed] > 0.0;
+  }
+}
+
+// The losses of one force evaluation onto the cumulative tallies, in the order the host used to
+// add them: the contacts' loss, then each wall slot's.
+template <int Dim>
+void Simulation<Dim>::tally_forces(int slots) {
+  using T = StepTallies;
   using Col = WallColumn<Dim>;
-  for (int w = 0; w < slots; ++w) {
-    const double* row = &sums[w * Col::kCount];
-    auto& load = w < walls_.count ? wall_loads_[w] : membrane_load_;
-    for (int k = 0; k < Dim; ++k) load.force[k] = row[Col::kForce + k];
-    load.normal_force = row[Col::kNormalForce];
-    load.stiffness = row[Col::kStiffness];
-    load.elastic = row[Col::kElastic];
-    load.power = row[Col::kPower];
-    energy_.slip_and_viscous += row[Col::kDissipated];
+  auto energy = tallies_.energy; auto joint_lost = tallies_.joint_lost; auto linear_lost = tallies_.linear_lost;
+  auto sums = tallies_.wall_sums;
+  const bool joints = config_.flat_joints;
+  Kokkos::parallel_for("energy_tally_forces", Kokkos::RangePolicy<>(0, 1), KOKKOS_LAMBDA(int) {
+    if (joints) {
+      energy(T::kSlipAndViscous) += joint_lost().v[kSlipLoss];
+      energy(T::kBondBreakage) += joint_lost().v[kBreakageLoss];
+    } else {
+      energy(T::kSlipAndViscous) += linear_lost();
+    }
+    for (int w = 0; w < slots; ++w) energy(T::kSlipAndViscous) += sums(w * Col::kCount + Col::kDissipated);
+  });
+}
+
+// The step's damping work and the wall work by the trapezoid rule: the power of the forces at the
+// start of the step (the evaluation before) and at its end, with the velocity the wall moved at
+// during it (a servo may have changed the velocity since the forces before were evaluated). On a
+// cylinder the force along each particle's radius is minus its normal component.
+template <int Dim>
+void Simulation<Dim>::tally_step(double dt) {
+  using T = StepTallies;
+  using Col = WallColumn<Dim>;
+  auto energy = tallies_.energy; auto kick0 = tallies_.kick_work[0]; auto kick1 = tallies_.kick_work[1];
+  auto before = tallies_.previous_wall_sums; auto after = tallies_.wall_sums;
+  const WallSet<Dim> walls = walls_;
+  const bool membrane = membrane_ != nullptr;
+  Kokkos::parallel_for("energy_tally_step", Kokkos::RangePolicy<>(0, 1), KOKKOS_LAMBDA(int) {
+    for (int w = 0; w < walls.count; ++w) {
+      const Wall<Dim>& wall = walls.wall[w];
+      Vec<Dim> force;
+      for (int k = 0; k < Dim; ++k) force[k] = before(w * Col::kCount + Col::kForce + k);
+      const double power_before =
+          dot(force, wall.velocity) -
+          (wall.kind == kCylinderWall ? wall.radial_velocity * before(w * Col::kCount + Col::kNormalForce) : 0.0);
+      energy(T::kWallWork) += 0.5 * (power_before + after(w * Col::kCount + Col::kPower)) * dt;
+    }
+    if (membrane) {
+      const int m = walls.count * Col::kCount + Col::kPower;
+      energy(T::kWallWork) += 0.5 * (before(m) + after(m)) * dt;
+    }
+    energy(T::kDamping) -= kick0();
+    energy(T::kDamping) -= kick1();
+  });
+}
+
+template <int Dim>
+void Simulation<Dim>::sync_energy() const {
+  if (energy_on_host_) return;
+  using T = StepTallies;
+  auto host = Kokkos::create_mirror_view(tallies_.energy);
+  copy_to_host(host, tallies_.energy);
+  energy_.damping = host(T::kDamping);
+  energy_.slip_and_viscous = host(T::kSlipAndViscous);
+  energy_.bond_breakage = host(T::kBondBreakage);
+  energy_.wall_work = host(T::kWallWork);
+  energy_on_host_ = true;
+}
+
+template <int Dim>
+void Simulation<Dim>::sync_loads() const {
+  if (loads_on_host_) return;
+  using Col = WallColumn<Dim>;
+  wall_loads_.assign(walls_.count, WallLoad<Dim>{});
+  const int slots = wall_slots();
+  if (slots > 0) {
+    auto sums = Kokkos::create_mirror_view(tallies_.wall_sums);
+    copy_to_host(sums, tallies_.wall_sums);
+    for (int w = 0; w < slots; ++w) {
+      const double* row = &sums(w * Col::kCount);
+      auto& load = w < walls_.count ? wall_loads_[w] : membrane_load_;
+      for (int k = 0; k < Dim; ++k) load.force[k] = row[Col::kForce + k];
+      load.normal_force = row[Col::kNormalForce];
+      load.stiffness = row[Col::kStiffness];
+      load.elastic = row[Col::kElastic];
+      load.power = row[Col::kPower];
+    }
   }
+  loads_on_host_ = true;
 }
 
 template <int Dim>
 void Simulation<Dim>::step() {
   const double dt = dt_;
-  energy_.damping -= half_kick(particles_, dt, config_.local_damping, true);
+  half_kick(particles_, dt, config_.local_damping, true, tallies_.kick_work[0]);
 
   bool gravity_on = false;
   for (int k = 0; k < Dim; ++k) gravity_on |= config_.gravity[k] != 0.0;
@@ -386,26 +471,18 @@ void Simulation<Dim>::step() {
     Vec<Dim> g;
     for (int k = 0; k < Dim; ++k) g[k] = config_.gravity[k];
     double power = 0.0;
-    Kokkos::parallel_reduce("gravity_power", particles_.count, KOKKOS_LAMBDA(int i, double& s) {
+    reduce_to_host("gravity_power", particles_.count, KOKKOS_LAMBDA(int i, double& s) {
       for (int k = 0; k < Dim; ++k) s += mass(i) * g[k] * v(i, k);
     }, power);
     energy_.gravity_work += power * dt;  // x advanced by v dt exactly
   }
 
-  double power_before[kMaxWalls];
   for (int w = 0; w < walls_.count; ++w) {
     auto& wall = walls_.wall[w];
-    // The power of the forces at the start of the step with the velocity the wall moves at during
-    // it: a servo may have changed the velocity since the forces were evaluated. On a cylinder the
-    // force along each particle's radius is minus its normal component.
-    const WallLoad<Dim>& load = wall_loads_[w];
-    power_before[w] = dot(load.force, wall.velocity) -
-                      (wall.kind == kCylinderWall ? wall.radial_velocity * load.normal_force : 0.0);
     wall.point += dt * wall.velocity;
     wall.radius += dt * wall.radial_velocity;
   }
 
-  const double membrane_power_before = membrane_load_.power;
   bool rebuilt = false;
   try {
     rebuilt = neighbors_.update_if_needed(particles_, contacts_);
@@ -427,11 +504,8 @@ void Simulation<Dim>::step() {
     ae_->after_forces(particles_, contacts_, cracks_, cracks_since_ae_, step_ + 1, time_ + dt, dt);
     cracks_since_ae_ = false;
   }
-  // Trapezoid rule over the step; the power is re-evaluated with the same wall velocity.
-  for (int w = 0; w < walls_.count; ++w) energy_.wall_work += 0.5 * (power_before[w] + wall_loads_[w].power) * dt;
-  if (membrane_) energy_.wall_work += 0.5 * (membrane_power_before + membrane_load_.power) * dt;
-
-  energy_.damping -= half_kick(particles_, dt, config_.local_damping, false);
+  half_kick(particles_, dt, config_.local_damping, false, tallies_.kick_work[1]);
+  tally_step(dt);
   ++step_;
   time_ += dt;
   if (config_.fault_check_interval > 0 && step_ % config_.fault_check_interval == 0) {
@@ -465,11 +539,13 @@ void Simulation<Dim>::run(long steps) {
 
 template <int Dim>
 EnergyBalance Simulation<Dim>::energy() const {
+  sync_energy();
+  sync_loads();
   EnergyBalance e = energy_;
   e.kinetic = kinetic_energy(particles_);
   auto stored = contacts_.elastic_energy;
   double elastic = 0.0;
-  Kokkos::parallel_reduce("elastic_energy", contacts_.count, KOKKOS_LAMBDA(int c, double& s) { s += stored(c); }, elastic);
+  reduce_to_host("elastic_energy", contacts_.count, KOKKOS_LAMBDA(int c, double& s) { s += stored(c); }, elastic);
   for (const auto& load : wall_loads_) elastic += load.elastic;
   if (membrane_) elastic += membrane_load_.elastic;
   e.elastic = elastic;
@@ -480,7 +556,7 @@ template <int Dim>
 int Simulation<Dim>::touching_contacts() const {
   auto touching = contacts_.touching;
   int count = 0;
-  Kokkos::parallel_reduce("touching", contacts_.count, KOKKOS_LAMBDA(int c, int& s) { s += touching(c); }, count);
+  reduce_to_host("touching", contacts_.count, KOKKOS_LAMBDA(int c, int& s) { s += touching(c); }, count);
   return count;
 }
 
@@ -494,7 +570,7 @@ double Simulation<Dim>::mean_overlap() const {
   auto first = contacts_.first; auto second = contacts_.second; auto touching = contacts_.touching;
   auto x = particles_.x; auto radius = particles_.radius;
   double sum = 0.0;
-  Kokkos::parallel_reduce("mean_overlap", contacts_.count, KOKKOS_LAMBDA(int c, double& s) {
+  reduce_to_host("mean_overlap", contacts_.count, KOKKOS_LAMBDA(int c, double& s) {
     if (!touching(c)) return;
     const double d = norm(load<Dim>(x, second(c)) - load<Dim>(x, first(c)));
     s += radius(first(c)) + radius(second(c)) - d;
@@ -507,13 +583,13 @@ template <int Dim>
 double Simulation<Dim>::unbalanced_force_ratio() const {
   auto force = particles_.force;
   double unbalanced = 0.0;
-  Kokkos::parallel_reduce("unbalanced", particles_.count, KOKKOS_LAMBDA(int i, double& s) {
+  reduce_to_host("unbalanced", particles_.count, KOKKOS_LAMBDA(int i, double& s) {
     s += norm(load<Dim>(force, i));
   }, unbalanced);
   auto on_second = contacts_.force_on_second;
   auto touching = contacts_.touching;
   double contact = 0.0;
-  Kokkos::parallel_reduce("contact_force", contacts_.count, KOKKOS_LAMBDA(int c, double& s) {
+  reduce_to_host("contact_force", contacts_.count, KOKKOS_LAMBDA(int c, double& s) {
     if (touching(c)) s += norm(load<Dim>(on_second, c));
   }, contact);
   const int touching_count = touching_contacts();
@@ -575,6 +651,8 @@ void load_loads(StateReader& r, std::vector<WallLoad<Dim>>& loads) {
 
 template <int Dim>
 void Simulation<Dim>::save_state(StateWriter& w) const {
+  sync_energy();
+  sync_loads();
   w.value("dimension", Dim);
   w.value("step", step_);
   w.value("time", time_);
@@ -644,7 +722,7 @@ void Simulation<Dim>::save_state(StateWriter& w) const {
     // Cracks not yet drained (the driver drains at its samples; a checkpoint may fall between).
     auto c = w.group("cracks");
     int count = 0;
-    Kokkos::deep_copy(count, cracks_.count);
+    copy_to_host(count, cracks_.count);
     const int held = std::min(count, cracks_.capacity);
     const auto used = std::make_pair(0, held);
     w.value("count", count);
@@ -680,6 +758,14 @@ void Simulation<Dim>::load_state(StateReader& r) {
   {
     auto g = r.group("energy");
     visit_energy(energy_, [&r](const char* name, double& v) { r.value_into(name, v); });
+    using T = StepTallies;
+    auto host = Kokkos::create_mirror_view(tallies_.energy);
+    host(T::kDamping) = energy_.damping;
+    host(T::kSlipAndViscous) = energy_.slip_and_viscous;
+    host(T::kBondBreakage) = energy_.bond_breakage;
+    host(T::kWallWork) = energy_.wall_work;
+    copy_to_device(tallies_.energy, host);
+    energy_on_host_ = true;
   }
   {
     // Into the existing Views: the driver shares them (particles() hands them out).
@@ -752,7 +838,7 @@ void Simulation<Dim>::load_state(StateReader& r) {
              std::to_string(cracks_.capacity));
     const int count = static_cast<int>(r.integer("count"));
     const auto used = std::make_pair(0, std::min(count, cracks_.capacity));
-    Kokkos::deep_copy(cracks_.count, count);
+    copy_to_device(cracks_.count, count);
     r.view_into("step", Kokkos::subview(cracks_.step, used));
     r.view_into("time", Kokkos::subview(cracks_.time, used));
     r.view_into("type", Kokkos::subview(cracks_.type, used));
@@ -774,6 +860,21 @@ void Simulation<Dim>::load_state(StateReader& r) {
     auto g = r.group("membrane");
     membrane_->load_checkpoint(r);
   }
+  // The loads as the last evaluation's wall sums: the next step's wall work starts from them.
+  using Col = WallColumn<Dim>;
+  auto sums = Kokkos::create_mirror_view(tallies_.wall_sums);
+  for (int w = 0; w < wall_slots(); ++w) {
+    const WallLoad<Dim>& load = w < walls_.count ? wall_loads_[w] : membrane_load_;
+    double* row = &sums(w * Col::kCount);
+    for (int k = 0; k < Dim; ++k) row[Col::kForce + k] = load.force[k];
+    row[Col::kNormalForce] = load.normal_force;
+    row[Col::kStiffness] = load.stiffness;
+    row[Col::kElastic] = load.elastic;
+    row[Col::kPower] = load.power;
+    row[Col::kDissipated] = 0.0;
+  }
+  copy_to_device(tallies_.wall_sums, sums);
+  loads_on_host_ = true;
 }
 
 template double critical_time_step<2>(const Particles<2>&, const ContactStore<2>&, const WallSet<2>&, const ContactLaw&, double);

@@ -95,6 +95,19 @@ struct Crack {
   int first, second, element;
 };
 
+// What a step sums on the device (core/simulation.cpp). The host reads it only when asked
+// (energy(), wall_loads(), membrane_load(), checkpoints), so a step needs no read-back for it.
+struct StepTallies {
+  enum : int { kDamping = 0, kSlipAndViscous, kBondBreakage, kWallWork, kCount };
+  Kokkos::View<double[kCount]> energy{"energy_tallies"};   // cumulative, J (EnergyBalance's fields)
+  Kokkos::View<double> kick_work[2] = {Kokkos::View<double>("kick_work_0"), Kokkos::View<double>("kick_work_1")};
+  Kokkos::View<double> linear_lost{"linear_lost"};          // of the last force evaluation, J
+  Kokkos::View<DissipationSums> joint_lost{"joint_lost"};   // of the last force evaluation
+  // Wall sums (slot * WallColumn::kCount + column) of the last force evaluation and of the one
+  // before it: the trapezoid of the wall work needs both.
+  Kokkos::View<double*> wall_sums, previous_wall_sums;
+};
+
 struct JointCounts {
   int joints = 0;            // contacts carrying a flat joint
   int bonded_joints = 0;     // joints with at least one bonded element
@@ -114,14 +127,21 @@ class Simulation {
   // Walls may be moved and given velocities between steps (servo control).
   WallSet<Dim>& walls() { return walls_; }
   const WallSet<Dim>& walls() const { return walls_; }
-  const std::vector<WallLoad<Dim>>& wall_loads() const { return wall_loads_; }
+  // The sums of the last force evaluation (read back from the device on first use after a step).
+  const std::vector<WallLoad<Dim>>& wall_loads() const {
+    sync_loads();
+    return wall_loads_;
+  }
   // A membrane around the specimen (core/membrane_hook.hpp; the FEM one is
   // coupling/membrane_coupling.hpp), when attached: its facets act on the particles like a wall
   // (their sums in membrane_load(); its work, elastic energy and losses join wall_work, elastic
   // and slip_and_viscous of the energy balance).
   void attach_membrane(std::shared_ptr<MembraneHook<Dim>> membrane);
   bool has_membrane() const { return membrane_ != nullptr; }
-  const WallLoad<Dim>& membrane_load() const { return membrane_load_; }
+  const WallLoad<Dim>& membrane_load() const {
+    sync_loads();
+    return membrane_load_;
+  }
   const ContactStore<Dim>& contacts() const { return contacts_; }
   // Flat-joint state per contact (empty Views when flat joints are off).
   const FlatJointStore<Dim>& joints() const { return joints_; }
@@ -166,8 +186,15 @@ class Simulation {
   // RuntimeError naming the particle, the step and the quantity. (Public only because nvcc does
   // not allow device lambdas in private member functions.)
   void check_state() const;
+  // The energy tallies and wall sums onto the device / the host (public only for nvcc, as above).
+  void tally_forces(int slots);
+  void tally_step(double dt);
 
  private:
+  // Host copies of the device tallies, made when something asks for them.
+  void sync_energy() const;
+  void sync_loads() const;
+  int wall_slots() const { return walls_.count + (membrane_ ? 1 : 0); }
   void evaluate_forces(double dt);
   void after_rebuild();
   // The residual check of energy_error_limit; only at the end of a step, where the balance closes.
@@ -180,14 +207,18 @@ class Simulation {
   NeighborSearch<Dim> neighbors_;
   Kokkos::View<double***> wall_shear_, wall_block_sums_;
   WallPartials wall_partials_;
-  std::vector<WallLoad<Dim>> wall_loads_;
   std::shared_ptr<MembraneHook<Dim>> membrane_;  // null unless attach_membrane
-  WallLoad<Dim> membrane_load_;
+  StepTallies tallies_;
+  // Host copies of tallies_ (valid while the flags say so); energy_ also holds the host-only
+  // fields initial and gravity_work.
+  mutable std::vector<WallLoad<Dim>> wall_loads_;
+  mutable WallLoad<Dim> membrane_load_;
+  mutable bool loads_on_host_ = true, energy_on_host_ = true;
   FlatJointStore<Dim> joints_;
   CrackBuffer<Dim> cracks_;
   std::optional<AcousticEmission<Dim>> ae_;  // only when config_.acoustic_emission
   bool cracks_since_ae_ = false;              // elements broke since the last AE update
-  EnergyBalance energy_;
+  mutable EnergyBalance energy_;
   double dt_ = 0, critical_dt_ = 0, time_ = 0;
   long step_ = 0;
 };

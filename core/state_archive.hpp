@@ -17,6 +17,8 @@
 #include <type_traits>
 #include <vector>
 
+#include "core/transfer.hpp"
+
 namespace fjdem {
 
 namespace detail {
@@ -119,7 +121,7 @@ class StateWriter {
   template <class View>
   void view(const std::string& name, const View& v) {
     using T = typename View::non_const_value_type;
-    auto host = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), v);
+    auto host = mirror_on_host(v);
     std::vector<T> flat(host.size());
     if (!flat.empty()) detail::to_row_major(host, flat.data());
     array(name, detail::element_of<T>(), detail::extents_of(v), flat.data());
@@ -200,7 +202,7 @@ class StateReader {
     array(name, detail::element_of<T>(), flat.data());
     auto host = Kokkos::create_mirror_view(v);
     if (!flat.empty()) detail::from_row_major(flat.data(), host);
-    Kokkos::deep_copy(v, host);
+    copy_to_device(v, host);
   }
   // A new View of the saved shape (static extents must agree), filled.
   template <class View>

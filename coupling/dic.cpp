@@ -7,6 +7,7 @@
 #include "core/errors.hpp"
 #include "coupling/membrane.hpp"
 #include "coupling/membrane_coupling.hpp"
+#include "core/transfer.hpp"
 
 namespace fjdem {
 
@@ -205,7 +206,7 @@ std::vector<Eigen::Vector3d> VirtualDic<Dim>::membrane_positions() const {
 template <int Dim>
 std::vector<Eigen::Vector3d> VirtualDic<Dim>::particle_positions(const Particles<Dim>& p) {
   auto x = Kokkos::create_mirror_view(p.x);
-  Kokkos::deep_copy(x, p.x);  // one device->host copy per DIC evaluation (grid DIC only)
+  copy_to_host(x, p.x);  // one device->host copy per DIC evaluation (grid DIC only)
   ++particle_copies_;
   std::vector<Eigen::Vector3d> out(p.count);
   for (int i = 0; i < p.count; ++i)

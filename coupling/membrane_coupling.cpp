@@ -8,6 +8,7 @@
 #include "core/state_archive.hpp"
 #include "core/compat.hpp"
 #include "core/errors.hpp"
+#include "core/transfer.hpp"
 
 namespace fjdem {
 
@@ -59,8 +60,8 @@ MembraneCoupling<Dim>::MembraneCoupling(const Membrane<Dim>& membrane, const Mem
         facet_edges(f, k) = edge_id.emplace(key, static_cast<int>(edge_id.size())).first->second;
       }
   }
-  Kokkos::deep_copy(facets_.facet_nodes, facet_nodes);  // once, at set-up
-  Kokkos::deep_copy(facets_.facet_edges, facet_edges);
+  copy_to_device(facets_.facet_nodes, facet_nodes);  // once, at set-up
+  copy_to_device(facets_.facet_edges, facet_edges);
   state_host_ = Kokkos::create_mirror_view(facets_.node_state);
   force_host_ = Kokkos::create_mirror_view(facets_.nodal_force);
   nodal_force_ = Points::Zero(Dim, nodes);
@@ -74,10 +75,10 @@ void MembraneCoupling<Dim>::attach(const Particles<Dim>& p, double skin) {
   skin_ = skin;
   auto radius = p.radius;
   double largest = 0.0, sum = 0.0;
-  Kokkos::parallel_reduce("membrane_largest_radius", p.count, KOKKOS_LAMBDA(int i, double& m) {
+  reduce_to_host("membrane_largest_radius", p.count, KOKKOS_LAMBDA(int i, double& m) {
     if (radius(i) > m) m = radius(i);
   }, Kokkos::Max<double>(largest));
-  Kokkos::parallel_reduce("membrane_mean_radius", p.count, KOKKOS_LAMBDA(int i, double& s) { s += radius(i); }, sum);
+  reduce_to_host("membrane_mean_radius", p.count, KOKKOS_LAMBDA(int i, double& s) { s += radius(i); }, sum);
   largest_radius_ = largest;
   mean_radius_ = sum / p.count;
   x_at_coupling_ = membrane_.x();
@@ -96,7 +97,7 @@ void MembraneCoupling<Dim>::upload() {
       // The mean velocity over the coupling step: the facets' displacement over it, per second.
       state_host_(a, Dim + k) = span > 0.0 ? (x(k, a) - x_at_coupling_(k, a)) / span : 0.0;
     }
-  Kokkos::deep_copy(facets_.node_state, state_host_);  // the one host->device copy per coupling step
+  copy_to_device(facets_.node_state, state_host_);  // the one host->device copy per coupling step
   ++counters_.uploads;
 }
 
@@ -157,8 +158,8 @@ void MembraneCoupling<Dim>::rebuild(const Particles<Dim>& p) {
   auto facets_host = Kokkos::create_mirror_view(cell_facets);
   for (int c = 0; c < cells; ++c)
     for (size_t s = 0; s < in_cell[c].size(); ++s) facets_host(start_host(c) + s) = in_cell[c][s];
-  Kokkos::deep_copy(cell_start, start_host);
-  Kokkos::deep_copy(cell_facets, facets_host);
+  copy_to_device(cell_start, start_host);
+  copy_to_device(cell_facets, facets_host);
   facets_.grid = grid;
   facets_.cell_start = cell_start;
   facets_.cell_facets = cell_facets;
@@ -211,7 +212,7 @@ void MembraneCoupling<Dim>::add_forces(const Particles<Dim>& p, const ContactLaw
   if (!gather_due_) return;
   Stopwatch watch(counters_.seconds_exchange);
   gather_nodal_forces(facets_);
-  Kokkos::deep_copy(force_host_, facets_.nodal_force);  // the one device->host copy per coupling step
+  copy_to_host(force_host_, facets_.nodal_force);  // the one device->host copy per coupling step
   ++counters_.downloads;
   for (int a = 0; a < membrane_.node_count(); ++a)
     for (int k = 0; k < Dim; ++k) nodal_force_(k, a) = force_host_(a, k);

@@ -8,6 +8,7 @@
 
 #include "core/errors.hpp"
 #include "core/state_archive.hpp"
+#include "core/transfer.hpp"
 
 namespace fjdem {
 
@@ -261,7 +262,7 @@ std::vector<AeEventRecord> AcousticEmission<Dim>::drain(bool all) {
     });
   }
   auto counters = Kokkos::create_mirror_view(events_.counters);
-  Kokkos::deep_copy(counters, events_.counters);
+  copy_to_host(counters, events_.counters);
   check_overflow(counters(d::kOverflow));
   maybe_active_ = counters(d::kActive) > 0;
   // Slots are freed only here, so the count held now is the largest since the last drain.
@@ -288,7 +289,7 @@ std::vector<AeEventRecord> AcousticEmission<Dim>::drain(bool all) {
   });
   auto rows = Kokkos::subview(events_.staging, std::make_pair(0, n), Kokkos::ALL());
   auto host = Kokkos::create_mirror_view(rows);
-  Kokkos::deep_copy(host, rows);
+  copy_to_host(host, rows);
   Kokkos::parallel_for("ae_free_finished", Kokkos::RangePolicy<>(0, 1), KOKKOS_LAMBDA(int) {
     for (int r = 0; r < ev.counters(d::kFinished); ++r) ev.free_list(ev.counters(d::kFree)++) = ev.finished_list(r);
     ev.counters(d::kFinished) = 0;

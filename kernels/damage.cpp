@@ -1,5 +1,6 @@
 // Frame kernels of the flat joints (kernels/damage.hpp), compiled once for Dim = 2 and 3.
 #include "kernels/damage.hpp"
+#include "core/transfer.hpp"
 
 namespace fjdem {
 
@@ -35,7 +36,7 @@ template <int Dim>
 Kokkos::View<std::uint64_t*> bonded_joint_keys(const ContactStore<Dim>& s, const FlatJointStore<Dim>& j) {
   auto first = s.first; auto second = s.second;
   int count = 0;
-  Kokkos::parallel_reduce("count_bonded_joints", s.count, KOKKOS_LAMBDA(int c, int& n) {
+  reduce_to_host("count_bonded_joints", s.count, KOKKOS_LAMBDA(int c, int& n) {
     n += j.is_joint(c) && bonded_elements_of<Dim>(j, c) > 0;
   }, count);
   Kokkos::View<std::uint64_t*> keys("bonded_joint_keys", count);
@@ -51,7 +52,7 @@ template <int Dim>
 JointRows joint_rows(const ContactStore<Dim>& s, const FlatJointStore<Dim>& j,
                      const Kokkos::View<std::uint64_t*>& installed_bonded) {
   JointRows rows;
-  Kokkos::parallel_reduce("count_joints", s.count, KOKKOS_LAMBDA(int c, int& n) { n += j.is_joint(c); }, rows.count);
+  reduce_to_host("count_joints", s.count, KOKKOS_LAMBDA(int c, int& n) { n += j.is_joint(c); }, rows.count);
   rows.pairs = Kokkos::View<std::int64_t* [2]>("joint_pairs", rows.count);
   rows.state = Kokkos::View<std::int64_t*>("joint_state", rows.count);
   rows.bonded = Kokkos::View<std::int64_t*>("joint_bonded", rows.count);

@@ -1,6 +1,7 @@
 // The fabric launches (declared, with their contracts, in kernels/fabric.hpp), compiled once for
 // Dim = 2 and 3.
 #include "kernels/fabric.hpp"
+#include "core/transfer.hpp"
 
 #include <string>
 #include <vector>
@@ -24,7 +25,7 @@ std::vector<double> sum_in_fixed_blocks(const char* label, int contacts, int col
     for (int c = b * kFabricBlock; c < end; ++c) add(c, b, rows);
   });
   auto host = Kokkos::create_mirror_view(rows);
-  Kokkos::deep_copy(host, rows);  // the one device->host copy of a fabric sum
+  copy_to_host(host, rows);  // the one device->host copy of a fabric sum
   std::vector<double> sums(columns, 0.0);
   for (int b = 0; b < blocks; ++b)
     for (int k = 0; k < columns; ++k) sums[k] += host(b, k);

@@ -26,16 +26,14 @@ FlatJointStore<Dim> allocate_flat_joints(int contacts, int elements) {
 }
 
 template <int Dim>
-DissipationSums compute_contacts_with_joints(const Particles<Dim>& p, const ContactStore<Dim>& s,
-                                             const FlatJointStore<Dim>& joints, const CrackBuffer<Dim>& cracks,
-                                             const FlatJointLaw& fj, const ContactLaw& law, double dt, long step,
-                                             double time) {
+void compute_contacts_with_joints(const Particles<Dim>& p, const ContactStore<Dim>& s, const FlatJointStore<Dim>& joints,
+                                  const CrackBuffer<Dim>& cracks, const FlatJointLaw& fj, const ContactLaw& law,
+                                  double dt, long step, double time, const Kokkos::View<DissipationSums>& total) {
   auto x = p.x; auto v = p.v; auto omega = p.omega; auto radius = p.radius; auto mass = p.mass;
   auto first = s.first; auto second = s.second; auto shear = s.shear_force;
   auto force = s.force_on_second; auto m_first = s.moment_on_first; auto m_second = s.moment_on_second;
   auto energy = s.elastic_energy; auto touching = s.touching;
   const ElementTable table = element_table(fj);
-  DissipationSums total;
   Kokkos::parallel_reduce("flat_joint_contacts", s.count, KOKKOS_LAMBDA(int c, DissipationSums& lost) {
     const int a = first(c), b = second(c);
     const Vec<Dim> xa = load<Dim>(x, a), xb = load<Dim>(x, b);
@@ -75,21 +73,18 @@ DissipationSums compute_contacts_with_joints(const Particles<Dim>& p, const Cont
     store<Dim>(force, c, f_b);
     store<kSpinDim<Dim>>(m_first, c, m_a);
     store<kSpinDim<Dim>>(m_second, c, m_b);
-  }, Kokkos::Sum<DissipationSums>(total));
-  return total;
+  }, Kokkos::Sum<DissipationSums, Kokkos::DefaultExecutionSpace::memory_space>(total));
 }
 
 template void remap_flat_joints<2>(FlatJointStore<2>& j, const Kokkos::View<int*>& previous);
 template void remap_flat_joints<3>(FlatJointStore<3>& j, const Kokkos::View<int*>& previous);
 template FlatJointStore<2> allocate_flat_joints<2>(int contacts, int elements);
 template FlatJointStore<3> allocate_flat_joints<3>(int contacts, int elements);
-template DissipationSums compute_contacts_with_joints<2>(const Particles<2>& p, const ContactStore<2>& s,
-                                                         const FlatJointStore<2>& joints, const CrackBuffer<2>& cracks,
-                                                         const FlatJointLaw& fj, const ContactLaw& law, double dt,
-                                                         long step, double time);
-template DissipationSums compute_contacts_with_joints<3>(const Particles<3>& p, const ContactStore<3>& s,
-                                                         const FlatJointStore<3>& joints, const CrackBuffer<3>& cracks,
-                                                         const FlatJointLaw& fj, const ContactLaw& law, double dt,
-                                                         long step, double time);
+template void compute_contacts_with_joints<2>(const Particles<2>&, const ContactStore<2>&, const FlatJointStore<2>&,
+                                              const CrackBuffer<2>&, const FlatJointLaw&, const ContactLaw&, double,
+                                              long, double, const Kokkos::View<DissipationSums>&);
+template void compute_contacts_with_joints<3>(const Particles<3>&, const ContactStore<3>&, const FlatJointStore<3>&,
+                                              const CrackBuffer<3>&, const FlatJointLaw&, const ContactLaw&, double,
+                                              long, double, const Kokkos::View<DissipationSums>&);
 
 }  // namespace fjdem

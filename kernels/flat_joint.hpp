@@ -394,22 +394,19 @@ struct ElementAccess {
   }
 };
 
-// Forces of every listed pair: flat joints where installed, the linear law elsewhere.
+// Forces of every listed pair: flat joints where installed, the linear law elsewhere. The
+// dissipation and crack count of this evaluation go to `lost` on the device: no read-back.
 template <int Dim>
-DissipationSums compute_contacts_with_joints(const Particles<Dim>& p, const ContactStore<Dim>& s,
-                                             const FlatJointStore<Dim>& joints, const CrackBuffer<Dim>& cracks,
-                                             const FlatJointLaw& fj, const ContactLaw& law, double dt, long step,
-                                             double time);
-
-extern template DissipationSums compute_contacts_with_joints<2>(const Particles<2>& p, const ContactStore<2>& s,
-                                                                const FlatJointStore<2>& joints,
-                                                                const CrackBuffer<2>& cracks, const FlatJointLaw& fj,
-                                                                const ContactLaw& law, double dt, long step,
-                                                                double time);
-extern template DissipationSums compute_contacts_with_joints<3>(const Particles<3>& p, const ContactStore<3>& s,
-                                                                const FlatJointStore<3>& joints,
-                                                                const CrackBuffer<3>& cracks, const FlatJointLaw& fj,
-                                                                const ContactLaw& law, double dt, long step,
-                                                                double time);
+void compute_contacts_with_joints(const Particles<Dim>& p, const ContactStore<Dim>& s, const FlatJointStore<Dim>& joints,
+                                  const CrackBuffer<Dim>& cracks, const FlatJointLaw& fj, const ContactLaw& law,
+                                  double dt, long step, double time, const Kokkos::View<DissipationSums>& lost);
+extern template void compute_contacts_with_joints<2>(const Particles<2>&, const ContactStore<2>&,
+                                                     const FlatJointStore<2>&, const CrackBuffer<2>&,
+                                                     const FlatJointLaw&, const ContactLaw&, double, long, double,
+                                                     const Kokkos::View<DissipationSums>&);
+extern template void compute_contacts_with_joints<3>(const Particles<3>&, const ContactStore<3>&,
+                                                     const FlatJointStore<3>&, const CrackBuffer<3>&,
+                                                     const FlatJointLaw&, const ContactLaw&, double, long, double,
+                                                     const Kokkos::View<DissipationSums>&);
 
 }  // namespace fjdem

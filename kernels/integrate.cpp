@@ -1,5 +1,6 @@
 // Integration and gather kernels (kernels/integrate.hpp), compiled once for Dim = 2 and 3.
 #include "kernels/integrate.hpp"
+#include "core/transfer.hpp"
 
 namespace fjdem {
 
@@ -27,12 +28,11 @@ void gather_contact_forces(const Particles<Dim>& p, const ContactStore<Dim>& s, 
 }
 
 template <int Dim>
-double half_kick(const Particles<Dim>& p, double dt, double alpha, bool drift) {
+void half_kick(const Particles<Dim>& p, double dt, double alpha, bool drift, const Kokkos::View<double>& damping_work) {
   auto x = p.x; auto v = p.v; auto omega = p.omega;
   auto force = p.force; auto moment = p.moment; auto mass = p.mass; auto inertia = p.inertia;
   auto fixed = p.fixed;
   const double h = 0.5 * dt;
-  double damping_work = 0.0;
   Kokkos::parallel_reduce("half_kick", p.count, KOKKOS_LAMBDA(int i, double& total) {
     // Summed here and added once: the reduction's slot is in memory, so each addition to it waits
     // for the one before.
@@ -58,14 +58,13 @@ double half_kick(const Particles<Dim>& p, double dt, double alpha, bool drift) {
     }
     total += work;
   }, damping_work);
-  return damping_work;
 }
 
 template <int Dim>
 double kinetic_energy(const Particles<Dim>& p) {
   auto v = p.v; auto omega = p.omega; auto mass = p.mass; auto inertia = p.inertia;
   double e = 0.0;
-  Kokkos::parallel_reduce("kinetic_energy", p.count, KOKKOS_LAMBDA(int i, double& sum) {
+  reduce_to_host("kinetic_energy", p.count, KOKKOS_LAMBDA(int i, double& sum) {
     double v2 = 0.0, w2 = 0.0;
     for (int k = 0; k < Dim; ++k) v2 += v(i, k) * v(i, k);
     for (int k = 0; k < kSpinDim<Dim>; ++k) w2 += omega(i, k) * omega(i, k);
@@ -76,8 +75,8 @@ double kinetic_energy(const Particles<Dim>& p) {
 
 template void gather_contact_forces<2>(const Particles<2>&, const ContactStore<2>&, const Vec<2>&);
 template void gather_contact_forces<3>(const Particles<3>&, const ContactStore<3>&, const Vec<3>&);
-template double half_kick<2>(const Particles<2>&, double, double, bool);
-template double half_kick<3>(const Particles<3>&, double, double, bool);
+template void half_kick<2>(const Particles<2>&, double, double, bool, const Kokkos::View<double>&);
+template void half_kick<3>(const Particles<3>&, double, double, bool, const Kokkos::View<double>&);
 template double kinetic_energy<2>(const Particles<2>&);
 template double kinetic_energy<3>(const Particles<3>&);
 

@@ -20,12 +20,12 @@ KOKKOS_INLINE_FUNCTION double local_damping(double f, double v, double alpha) {
   return v > 0.0 ? -alpha * compat::fabs(f) : (v < 0.0 ? alpha * compat::fabs(f) : 0.0);
 }
 
-// v += dt/2 (F + Fd)/m, omega likewise; if drift, then x += dt v. Returns the work of the
-// damping forces (<= 0), for the energy balance.
+// v += dt/2 (F + Fd)/m, omega likewise; if drift, then x += dt v. The work of the damping forces
+// (<= 0), for the energy balance, goes to `damping_work` on the device: no read-back.
 template <int Dim>
-double half_kick(const Particles<Dim>& p, double dt, double alpha, bool drift);
-extern template double half_kick<2>(const Particles<2>&, double, double, bool);
-extern template double half_kick<3>(const Particles<3>&, double, double, bool);
+void half_kick(const Particles<Dim>& p, double dt, double alpha, bool drift, const Kokkos::View<double>& damping_work);
+extern template void half_kick<2>(const Particles<2>&, double, double, bool, const Kokkos::View<double>&);
+extern template void half_kick<3>(const Particles<3>&, double, double, bool, const Kokkos::View<double>&);
 
 template <int Dim>
 double kinetic_energy(const Particles<Dim>& p);

@@ -4,12 +4,12 @@
 namespace fjdem {
 
 template <int Dim>
-double compute_linear_contacts(const Particles<Dim>& p, const ContactStore<Dim>& s, const ContactLaw& law, double dt) {
+void compute_linear_contacts(const Particles<Dim>& p, const ContactStore<Dim>& s, const ContactLaw& law, double dt,
+                             const Kokkos::View<double>& dissipated) {
   auto x = p.x; auto v = p.v; auto omega = p.omega; auto radius = p.radius; auto mass = p.mass;
   auto first = s.first; auto second = s.second; auto shear = s.shear_force;
   auto force = s.force_on_second; auto m_first = s.moment_on_first; auto m_second = s.moment_on_second;
   auto energy = s.elastic_energy; auto touching = s.touching;
-  double dissipated = 0.0;
   Kokkos::parallel_reduce("linear_contacts", s.count, KOKKOS_LAMBDA(int c, double& lost) {
     const int a = first(c), b = second(c);
     const Vec<Dim> xa = load<Dim>(x, a), xb = load<Dim>(x, b);
@@ -25,10 +25,11 @@ double compute_linear_contacts(const Particles<Dim>& p, const ContactStore<Dim>&
     touching(c) = f.contact.touching ? 1 : 0;
     lost += f.contact.dissipated;
   }, dissipated);
-  return dissipated;
 }
 
-template double compute_linear_contacts<2>(const Particles<2>&, const ContactStore<2>&, const ContactLaw&, double);
-template double compute_linear_contacts<3>(const Particles<3>&, const ContactStore<3>&, const ContactLaw&, double);
+template void compute_linear_contacts<2>(const Particles<2>&, const ContactStore<2>&, const ContactLaw&, double,
+                                         const Kokkos::View<double>&);
+template void compute_linear_contacts<3>(const Particles<3>&, const ContactStore<3>&, const ContactLaw&, double,
+                                         const Kokkos::View<double>&);
 
 }  // namespace fjdem

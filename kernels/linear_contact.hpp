@@ -143,12 +143,13 @@ KOKKOS_INLINE_FUNCTION PairForce<Dim> linear_pair_force(const PairGeometry<Dim>&
   return out;
 }
 
-// Dissipation of one force evaluation over all particle pairs.
+// Forces of every listed pair; the dissipation of this evaluation goes to `lost` on the device.
 template <int Dim>
-double compute_linear_contacts(const Particles<Dim>& p, const ContactStore<Dim>& s, const ContactLaw& law, double dt);
-extern template double compute_linear_contacts<2>(const Particles<2>&, const ContactStore<2>&, const ContactLaw&,
-                                                  double);
-extern template double compute_linear_contacts<3>(const Particles<3>&, const ContactStore<3>&, const ContactLaw&,
-                                                  double);
+void compute_linear_contacts(const Particles<Dim>& p, const ContactStore<Dim>& s, const ContactLaw& law, double dt,
+                             const Kokkos::View<double>& lost);
+extern template void compute_linear_contacts<2>(const Particles<2>&, const ContactStore<2>&, const ContactLaw&, double,
+                                                const Kokkos::View<double>&);
+extern template void compute_linear_contacts<3>(const Particles<3>&, const ContactStore<3>&, const ContactLaw&, double,
+                                                const Kokkos::View<double>&);
 
 }  // namespace fjdem

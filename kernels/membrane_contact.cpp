@@ -5,6 +5,7 @@
 #include <string>
 
 #include "core/errors.hpp"
+#include "core/transfer.hpp"
 
 namespace fjdem {
 
@@ -84,7 +85,7 @@ int build_facet_candidates(const Particles<Dim>& p, MembraneFacets<Dim>& m, doub
   });
   fjdem::detail::sort_rows(start, entries, m.nodes);
   int overflowed = 0;
-  Kokkos::deep_copy(overflowed, overflow);
+  copy_to_host(overflowed, overflow);
   if (overflowed)
     throw RuntimeError("a particle has more than " + std::to_string(kMaxFacetCandidates) +
                        " membrane facets within reach: the membrane is much finer than the particles "
@@ -185,7 +186,7 @@ double membrane_critical_time_step(const Particles<Dim>& p, const ContactStore<D
   auto count = m.candidate_count;
   double smallest = 1e300;
   if (count.extent(0) != static_cast<size_t>(p.count)) return smallest;
-  Kokkos::parallel_reduce("membrane_critical_time_step", p.count, KOKKOS_LAMBDA(int i, double& least) {
+  reduce_to_host("membrane_critical_time_step", p.count, KOKKOS_LAMBDA(int i, double& least) {
     if (count(i) == 0) return;
     double kn_sum = 0.0, rot_sum = 0.0;
     for (int e = start(i); e < start(i + 1); ++e) {

@@ -1,5 +1,6 @@
 // Neighbour search kernels (kernels/neighbor_search.hpp), compiled once for Dim = 2 and 3.
 #include "kernels/neighbor_search.hpp"
+#include "core/transfer.hpp"
 
 namespace fjdem {
 
@@ -16,7 +17,7 @@ int exclusive_scan(const Kokkos::View<int*>& counts, const Kokkos::View<int*>& o
     partial += c;
   });
   int total = 0;
-  if (n > 0) Kokkos::deep_copy(total, Kokkos::subview(offsets, n));
+  if (n > 0) copy_to_host(total, Kokkos::subview(offsets, n));
   return total;
 }
 
@@ -98,7 +99,7 @@ double NeighborSearch<Dim>::max_excursion(const Particles<Dim>& p) const {
   auto x0 = x_at_build_;
   auto r0 = r_at_build_;
   double worst = 0.0;
-  Kokkos::parallel_reduce("max_excursion", p.count, KOKKOS_LAMBDA(int i, double& m) {
+  reduce_to_host("max_excursion", p.count, KOKKOS_LAMBDA(int i, double& m) {
     double d2 = 0.0;
     for (int k = 0; k < Dim; ++k) d2 += (x(i, k) - x0(i, k)) * (x(i, k) - x0(i, k));
     const double e = compat::sqrt(d2) + compat::max(0.0, radius(i) - r0(i));
@@ -118,13 +119,13 @@ void NeighborSearch<Dim>::build(const Particles<Dim>& p, ContactStore<Dim>& cont
   // Bounding box and the largest radius.
   double lo[3] = {0, 0, 0}, hi[3] = {0, 0, 0};
   for (int k = 0; k < Dim; ++k) {
-    Kokkos::parallel_reduce("box_lo", n, KOKKOS_LAMBDA(int i, double& m) { if (x(i, k) < m) m = x(i, k); },
+    reduce_to_host("box_lo", n, KOKKOS_LAMBDA(int i, double& m) { if (x(i, k) < m) m = x(i, k); },
                             Kokkos::Min<double>(lo[k]));
-    Kokkos::parallel_reduce("box_hi", n, KOKKOS_LAMBDA(int i, double& m) { if (x(i, k) > m) m = x(i, k); },
+    reduce_to_host("box_hi", n, KOKKOS_LAMBDA(int i, double& m) { if (x(i, k) > m) m = x(i, k); },
                             Kokkos::Max<double>(hi[k]));
   }
   double max_radius = 0.0;
-  Kokkos::parallel_reduce("max_radius", n, KOKKOS_LAMBDA(int i, double& m) { if (radius(i) > m) m = radius(i); },
+  reduce_to_host("max_radius", n, KOKKOS_LAMBDA(int i, double& m) { if (radius(i) > m) m = radius(i); },
                           Kokkos::Max<double>(max_radius));
   const double reach = range_ + skin_;
   const double cell_size = 2.0 * max_radius + reach;

@@ -53,8 +53,8 @@ void add_wall_forces(const Particles<Dim>& p, const WallSet<Dim>& walls, const C
   });
 }
 
-std::vector<double> sum_wall_partials(const WallPartials& partials, const Kokkos::View<double***>& block_sums,
-                                      int particles, int walls) {
+void sum_wall_partials(const WallPartials& partials, const Kokkos::View<double***>& block_sums, int particles,
+                       int walls, const Kokkos::View<double*>& sums) {
   constexpr int kBlock = kWallBlock;
   auto partial = partials.value; auto active = partials.active;
   const int columns = static_cast<int>(partial.extent(2));
@@ -70,13 +70,13 @@ std::vector<double> sum_wall_partials(const WallPartials& partials, const Kokkos
       for (int k = 0; k < columns; ++k) block_sums(b, w, k) = s[k];
     }
   });
-  auto host = Kokkos::create_mirror_view(block_sums);
-  Kokkos::deep_copy(host, block_sums);  // the one device->host copy of wall forces per step
-  std::vector<double> sums(static_cast<size_t>(walls) * columns, 0.0);
-  for (int b = 0; b < blocks; ++b)
-    for (int w = 0; w < walls; ++w)
-      for (int k = 0; k < columns; ++k) sums[w * columns + k] += host(b, w, k);
-  return sums;
+  // The blocks in block order, in one thread: the same sums as adding them on the host.
+  Kokkos::parallel_for("wall_block_total", Kokkos::RangePolicy<>(0, 1), KOKKOS_LAMBDA(int) {
+    for (int k = 0; k < walls * columns; ++k) sums(k) = 0.0;
+    for (int b = 0; b < blocks; ++b)
+      for (int w = 0; w < walls; ++w)
+        for (int k = 0; k < columns; ++k) sums(w * columns + k) += block_sums(b, w, k);
+  });
 }
 
 template void add_wall_forces<2>(const Particles<2>&, const WallSet<2>&, const ContactLaw&, double,

@@ -97,12 +97,12 @@ extern template void add_wall_forces<3>(const Particles<3>&, const WallSet<3>&, 
                                         const Kokkos::View<double***>&, const WallPartials&);
 
 // Sums the active rows of the partials over particles in fixed blocks, in particle order
-// (deterministic on every backend). Returns sums[w * columns + k] on the host.
+// (deterministic on every backend), into sums(w * columns + k) on the device: no read-back.
 // block_sums must have (particles + kWallBlock - 1) / kWallBlock rows.
 constexpr int kWallBlock = 256;
 constexpr int kMaxWallColumns = 8;
 static_assert(WallColumn<3>::kCount <= kMaxWallColumns, "a block sum holds every column");
-std::vector<double> sum_wall_partials(const WallPartials& partials, const Kokkos::View<double***>& block_sums,
-                                      int particles, int walls);
+void sum_wall_partials(const WallPartials& partials, const Kokkos::View<double***>& block_sums, int particles,
+                       int walls, const Kokkos::View<double*>& sums);
 
 }  // namespace fjdem

@@ -6,6 +6,7 @@
 #include "io/checkpoint.hpp"
 #include "core/errors.hpp"
 #include "lab/specimen.hpp"
+#include "core/transfer.hpp"
 
 namespace fjdem {
 
@@ -172,7 +173,7 @@ SpecimenData pack_specimen(const Scene& scene, Progress& progress) {
       Kokkos::atomic_fetch_add(&degree(first(c)), 1);
       Kokkos::atomic_fetch_add(&degree(second(c)), 1);
     });
-    auto host_degree = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), degree);
+    auto host_degree = mirror_on_host(degree);
     SpecimenData kept = packed;
     kept.x.clear();
     kept.radius.clear();

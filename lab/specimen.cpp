@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "core/errors.hpp"
+#include "core/transfer.hpp"
 
 namespace fjdem {
 
@@ -127,8 +128,8 @@ Particles<Dim> particles_from_specimen(const SpecimenData& specimen, double dens
     r(i) = specimen.radius[i];
     for (int k = 0; k < Dim; ++k) x(i, k) = specimen.x[static_cast<size_t>(i) * Dim + k];
   }
-  Kokkos::deep_copy(p.x, x);
-  Kokkos::deep_copy(p.radius, r);
+  copy_to_device(p.x, x);
+  copy_to_device(p.radius, r);
   assign_mass(p, density);
   return p;
 }
@@ -139,8 +140,8 @@ SpecimenData specimen_from_particles(const Particles<Dim>& particles, const Spec
   s.dimension = Dim;
   auto x = Kokkos::create_mirror_view(particles.x);
   auto r = Kokkos::create_mirror_view(particles.radius);
-  Kokkos::deep_copy(x, particles.x);
-  Kokkos::deep_copy(r, particles.radius);
+  copy_to_host(x, particles.x);
+  copy_to_host(r, particles.radius);
   s.x.assign(static_cast<size_t>(particles.count) * Dim, 0.0);
   s.radius.assign(particles.count, 0.0);
   for (int i = 0; i < particles.count; ++i) {
@@ -164,7 +165,7 @@ double particle_lateral_strain(const Particles<Dim>& p, const typename Particles
   using Sums = compat::SumArray<4 * kLateral>;  // per axis: sum x, sum u, sum x u, sum x x
   auto x = p.x;
   Sums sums;
-  Kokkos::parallel_reduce("particle_lateral_strain", p.count, KOKKOS_LAMBDA(int i, Sums& s) {
+  reduce_to_host("particle_lateral_strain", p.count, KOKKOS_LAMBDA(int i, Sums& s) {
     for (int k = 0; k < kLateral; ++k) {
       const double x0 = x_ref(i, k), u = x(i, k) - x_ref(i, k);
       s.v[4 * k] += x0;
