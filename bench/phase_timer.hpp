@@ -21,8 +21,8 @@ inline std::string phase_of(const std::string& label) {
   static const std::vector<std::pair<std::string, std::vector<std::string>>> table = {
       {"contacts", {"flat_joint_contacts", "linear_contacts"}},
       {"gather", {"gather_contact_forces"}},
-      {"walls", {"wall_forces", "wall_block_sums"}},
-      {"integrate", {"half_kick", "gravity_power"}},
+      {"walls", {"wall_forces", "wall_block_sums", "wall_block_total"}},
+      {"integrate", {"half_kick", "gravity_power", "energy_tally"}},
       {"neighbour search",
        {"max_excursion", "box_lo", "box_hi", "max_radius", "bin_particles", "exclusive_scan", "fill_cells",
         "count_pairs", "fill_pairs", "sort_rows", "pair_first", "match_previous", "degree", "fill_gather",

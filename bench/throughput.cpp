@@ -33,6 +33,7 @@
 #include "lab/laboratory.hpp"
 #include "io/scene.hpp"
 #include "core/simulation.hpp"
+#include "core/transfer.hpp"
 #include "lab/specimen.hpp"
 
 namespace {
@@ -49,7 +50,20 @@ struct Result {
   long phase_steps = 0;             // steps timed by phase
   std::map<std::string, double> phase_seconds;
   double joint_kernel_seconds = 0.0;  // of the phase steps, in the flat-joint kernel
+  fjdem::TransferCounts transfers;    // over the timed steps (core/transfer.hpp)
 };
+
+fjdem::TransferCounts transfers_since(const fjdem::TransferCounts& start) {
+  const fjdem::TransferCounts& now = fjdem::transfer_counts();
+  return {now.readbacks - start.readbacks, now.to_host - start.to_host, now.to_device - start.to_device};
+}
+
+// Read-backs and copies per step, one line.
+void print_transfers(const char* what, const fjdem::TransferCounts& t, long steps) {
+  const double n = static_cast<double>(std::max(1L, steps));
+  std::printf("%s: %.3f read-backs, %.3f copies to the host, %.3f to the device per step (%ld steps)\n", what,
+              t.readbacks / n, t.to_host / n, t.to_device / n, steps);
+}
 
 // Bytes the flat-joint kernel must move per step at the least, every array touched once: per
 // element its state (read), gap and shear force (read, write), normal force (write); per contact
@@ -107,11 +121,14 @@ Result measure(int target, long steps, bool bonded, long phase_steps) {
   }
   sim.run(20);  // warm-up: first allocations and list build
   fjdem::compat::fence("bench warm-up");
+  const fjdem::TransferCounts transfers_before = fjdem::transfer_counts();
   const auto start = std::chrono::steady_clock::now();
   sim.run(steps);
   fjdem::compat::fence("bench");
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  const fjdem::TransferCounts transfers = transfers_since(transfers_before);
   Result result{Dim, bonded, n, steps, seconds, sim.coordination(), joint_elements};
+  result.transfers = transfers;
   if (bonded) result.joint_kernel_bytes = joint_kernel_bytes(sim);
   if (phase_steps > 0) {
     fjdem::bench::PhaseTimer timer;
@@ -171,9 +188,11 @@ int measure_scene_phases(const std::string& scene_path, const std::vector<std::s
   options.output = fjdem::bench::temporary_file("fjdem_bench_phases.h5");
   const fjdem::Scene scene = fjdem::load_scene(scene_path, run_overrides);
   fjdem::bench::PhaseTimer timer;
+  const fjdem::TransferCounts transfers_before = fjdem::transfer_counts();
   timer.start();
   const auto summary = fjdem::run_scene(scene, options);
   timer.stop();
+  const fjdem::TransferCounts transfers = transfers_since(transfers_before);
   std::printf("backend %s, %d thread(s); %s", Kokkos::DefaultExecutionSpace::name(),
               Kokkos::DefaultExecutionSpace().concurrency(), scene_path.c_str());
   for (const auto& o : overrides) std::printf(" --set %s", o.c_str());
@@ -183,6 +202,7 @@ int measure_scene_phases(const std::string& scene_path, const std::vector<std::s
   for (const auto& [phase, seconds] : timer.phases())
     std::printf("%s|%.4f|%.1f\n", phase.c_str(), 1e3 * seconds / std::max(1L, summary.steps),
                 100.0 * seconds / timer.wall_seconds());
+  print_transfers("host<->device, the whole test", transfers, summary.steps);
   return 0;
 }
 
@@ -254,6 +274,11 @@ int main(int argc, char** argv) {
                    "\"particle_steps_per_second\": %.6g, \"joint_element_steps_per_second\": %.6g}",
                    k ? "," : "", r.dimension, r.bonded ? "true" : "false", r.particles, r.steps, r.seconds, rate,
                    element_rate);
+  }
+  for (const auto& r : results) {
+    char what[96];
+    std::snprintf(what, sizeof what, "host<->device, %dD %s %d", r.dimension, r.bonded ? "bonded" : "linear", r.particles);
+    print_transfers(what, r.transfers, r.steps);
   }
   if (stream > 0.0) std::printf("memory bandwidth, STREAM copy of %ld MiB arrays: %.1f GB/s\n", stream_mib, stream / 1e9);
   for (const auto& r : results) {

@@ -9,45 +9,11 @@
 #include "core/state_archive.hpp"
 #include "core/errors.hpp"
 #include "kernels/integrate.hpp"
+#include "kernels/time_step.hpp"
 #include "core/profiling.hpp"
 #include "core/transfer.hpp"
 
 namespace fjdem {
-
-template <int Dim>
-double critical_time_step(const Particles<Dim>& p, const ContactStore<Dim>& s, const WallSet<Dim>& walls,
-                          const ContactLaw& law, double reach) {
-  auto x = p.x; auto radius = p.radius; auto mass = p.mass; auto inertia = p.inertia;
-  auto start = s.particle_start; auto entries = s.particle_entries;
-  auto first = s.first; auto second = s.second;
-  double smallest = 1e300;
-  reduce_to_host("critical_time_step", p.count, KOKKOS_LAMBDA(int i, double& m) {
-    double kn_sum = 0.0, rot_sum = 0.0;
-    for (int e = start(i); e < start(i + 1); ++e) {
-      const int c = entries(e) >> 1;
-      const double kn = pair_normal_stiffness<Dim>(radius(first(c)), radius(second(c)), law);
-      kn_sum += kn;
-      // Shear springs at the contact plus the bending stiffness of the interface,
-      // kn sum Ae re^2 = kn A Rbar^2 / 3 (segment) or / 4 (disk).
-      const double rbar = law.radius_multiplier * compat::min(radius(first(c)), radius(second(c)));
-      rot_sum += kn / law.stiffness_ratio * radius(i) * radius(i) + kn * rbar * rbar / (Dim == 2 ? 3.0 : 4.0);
-    }
-    const Vec<Dim> xi = load<Dim>(x, i);
-    for (int w = 0; w < walls.count; ++w) {
-      if (wall_geometry<Dim>(walls.wall[w], xi, radius(i)).gap > reach) continue;
-      const double kn = wall_normal_stiffness<Dim>(radius(i), law);
-      kn_sum += kn;
-      rot_sum += kn / law.stiffness_ratio * radius(i) * radius(i);
-    }
-    // A free particle is bounded by the stiffest contact it can make (a wall contact).
-    const double k_free = wall_normal_stiffness<Dim>(radius(i), law);
-    kn_sum = compat::max(kn_sum, k_free);
-    rot_sum = compat::max(rot_sum, k_free / law.stiffness_ratio * radius(i) * radius(i));
-    const double dt_i = compat::min(compat::sqrt(mass(i) / kn_sum), compat::sqrt(inertia(i) / rot_sum));
-    if (dt_i < m) m = dt_i;
-  }, Kokkos::Min<double>(smallest));
-  return smallest;
-}
 
 // A kernel of its own: nvcc does not allow device lambdas in constructors.
 template <int Dim>
@@ -877,8 +843,6 @@ void Simulation<Dim>::load_state(StateReader& r) {
   loads_on_host_ = true;
 }
 
-template double critical_time_step<2>(const Particles<2>&, const ContactStore<2>&, const WallSet<2>&, const ContactLaw&, double);
-template double critical_time_step<3>(const Particles<3>&, const ContactStore<3>&, const WallSet<3>&, const ContactLaw&, double);
 template class Simulation<2>;
 template class Simulation<3>;
 

@@ -223,12 +223,6 @@ class Simulation {
   long step_ = 0;
 };
 
-// Critical time step of the current neighbour list (spec: flat-joint.md, Time step): the smallest
-// over particles of sqrt(m / sum kn) and sqrt(I / sum ks r^2), summing over every listed pair
-// (touching or within the skin) and every wall within reach.
-template <int Dim>
-double critical_time_step(const Particles<Dim>& p, const ContactStore<Dim>& s, const WallSet<Dim>& walls,
-                          const ContactLaw& law, double reach);
 
 extern template class Simulation<2>;
 extern template class Simulation<3>;

@@ -6,6 +6,7 @@
 
 #include "core/errors.hpp"
 #include "core/transfer.hpp"
+#include "kernels/time_step.hpp"
 
 namespace fjdem {
 
@@ -181,33 +182,17 @@ double membrane_critical_time_step(const Particles<Dim>& p, const ContactStore<D
                                    const ContactLaw& law, double reach, const MembraneFacets<Dim>& m,
                                    double fixed_stiffness) {
   auto x = p.x; auto radius = p.radius; auto mass = p.mass; auto inertia = p.inertia;
-  auto start = s.particle_start; auto entries = s.particle_entries;
-  auto first = s.first; auto second = s.second;
   auto count = m.candidate_count;
   double smallest = 1e300;
   if (count.extent(0) != static_cast<size_t>(p.count)) return smallest;
   reduce_to_host("membrane_critical_time_step", p.count, KOKKOS_LAMBDA(int i, double& least) {
     if (count(i) == 0) return;
-    double kn_sum = 0.0, rot_sum = 0.0;
-    for (int e = start(i); e < start(i + 1); ++e) {
-      const int c = entries(e) >> 1;
-      const double kn = pair_normal_stiffness<Dim>(radius(first(c)), radius(second(c)), law);
-      const double rbar = law.radius_multiplier * compat::min(radius(first(c)), radius(second(c)));
-      kn_sum += kn;
-      rot_sum += kn / law.stiffness_ratio * radius(i) * radius(i) + kn * rbar * rbar / (Dim == 2 ? 3.0 : 4.0);
-    }
-    const Vec<Dim> xi = load<Dim>(x, i);
-    for (int w = 0; w < walls.count; ++w) {
-      if (wall_geometry<Dim>(walls.wall[w], xi, radius(i)).gap > reach) continue;
-      const double kn = wall_normal_stiffness<Dim>(radius(i), law);
-      kn_sum += kn;
-      rot_sum += kn / law.stiffness_ratio * radius(i) * radius(i);
-    }
+    ParticleStiffness k = particle_stiffness<Dim>(i, load<Dim>(x, i), radius, s, walls, law, reach);
     const double kf = facet_normal_stiffness<Dim>(radius(i), law, fixed_stiffness) *
                       compat::min(count(i), kFacetContactsForTimeStep);
-    kn_sum += kf;
-    rot_sum += kf / law.stiffness_ratio * radius(i) * radius(i);
-    const double dt_i = compat::min(compat::sqrt(mass(i) / kn_sum), compat::sqrt(inertia(i) / rot_sum));
+    k.normal += kf;
+    k.rotational += kf / law.stiffness_ratio * radius(i) * radius(i);
+    const double dt_i = particle_critical_step(mass(i), inertia(i), k);
     if (dt_i < least) least = dt_i;
   }, Kokkos::Min<double>(smallest));
   return smallest;
