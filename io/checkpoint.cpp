@@ -1,31 +1,25 @@
-// Checkpoint files (docs/checkpoint.md): HDF5 with a seal in the user block, written to a
-// temporary file, fsync'ed and renamed.
+// Checkpoint files (docs/checkpoint.md): the writer (a temporary file, sealed, fsync'ed and
+// renamed) and the reader (once the seal is verified). The seal is io/checkpoint_seal.cpp.
 #include "io/checkpoint.hpp"
 
-#include <fcntl.h>
-#include <sys/stat.h>
-#include <sys/statvfs.h>
-#include <unistd.h>
-
-#include <cerrno>
-#include <cinttypes>
 #include <cstdio>
 #include <filesystem>
 
 #include "core/errors.hpp"
+#include "io/checkpoint_detail.hpp"
 #include "io/hdf5.hpp"
 
 namespace fjdem {
+
+using detail::fsync_folder;
+using detail::kCheckpointFormat;
+using detail::kSealBytes;
+using detail::system_message;
+using detail::verify_seal;
+
 namespace {
 
 namespace fs = std::filesystem;
-
-constexpr std::int64_t kFormat = 1;
-// The seal lives in HDF5's user block, which the library skips; 512 bytes is its smallest size.
-constexpr std::size_t kSealBytes = 512;
-constexpr const char* kSealTitle = "fjdem checkpoint seal";
-
-std::string system_message() { return std::strerror(errno); }
 
 hid_t file_type_of(detail::Element e) {
   switch (e) {
@@ -71,134 +65,6 @@ Hid string_type() {
   H5Tset_size(type.get(), H5T_VARIABLE);
   H5Tset_cset(type.get(), H5T_CSET_UTF8);
   return type;
-}
-
-// A 64-bit FNV-1a over little-endian 8-byte words (the tail padded with zeros). Each word goes
-// through a bijection of the running value, so any change confined to one word always changes
-// the result.
-class WordHash {
- public:
-  void add(const unsigned char* bytes, std::size_t n) {
-    for (std::size_t i = 0; i < n; ++i) {
-      word_ |= static_cast<std::uint64_t>(bytes[i]) << (8 * filled_);
-      if (++filled_ == 8) flush_word();
-    }
-  }
-  std::uint64_t value() {
-    if (filled_ > 0) flush_word();
-    std::uint64_t h = h_;
-    h ^= h >> 33;  // finaliser (splitmix64's), also a bijection
-    h *= 0xff51afd7ed558ccdULL;
-    h ^= h >> 33;
-    return h;
-  }
-
- private:
-  void flush_word() {
-    h_ = (h_ ^ word_) * 0x100000001b3ULL;
-    word_ = 0;
-    filled_ = 0;
-  }
-  std::uint64_t h_ = 0xcbf29ce484222325ULL, word_ = 0;
-  int filled_ = 0;
-};
-
-// Size and hash of the bytes of `fd` after the seal.
-std::pair<std::uint64_t, std::uint64_t> hash_after_seal(int fd, const std::string& path, bool reading) {
-  std::vector<unsigned char> buffer(1 << 20);
-  WordHash hash;
-  std::uint64_t offset = kSealBytes;
-  for (;;) {
-    const ssize_t got = pread(fd, buffer.data(), buffer.size(), static_cast<off_t>(offset));
-    if (got < 0) {
-      const std::string what = "cannot read it back: " + system_message();
-      if (reading) throw InputError("checkpoint \"" + path + "\": " + what);
-      throw RuntimeError("checkpoint \"" + path + "\": " + what);
-    }
-    if (got == 0) break;
-    hash.add(buffer.data(), static_cast<std::size_t>(got));
-    offset += static_cast<std::uint64_t>(got);
-  }
-  return {offset, hash.value()};
-}
-
-std::string seal_text(std::uint64_t bytes, std::uint64_t hash) {
-  char text[kSealBytes];
-  std::snprintf(text, sizeof text, "%s\nformat %" PRId64 "\nbytes %" PRIu64 "\nhash %016" PRIx64 "\n", kSealTitle,
-                kFormat, bytes, hash);
-  return text;
-}
-
-void fsync_folder(const fs::path& file) {
-  fs::path folder = file.parent_path();
-  if (folder.empty()) folder = ".";
-  const int fd = ::open(folder.c_str(), O_RDONLY | O_DIRECTORY);
-  if (fd < 0) return;  // the rename happened; only its durability across a power cut is weaker
-  ::fsync(fd);
-  ::close(fd);
-}
-
-}  // namespace
-
-// ---- Sealing ---------------------------------------------------------------------------------
-
-void seal_checkpoint(const std::string& path) {
-  const int fd = ::open(path.c_str(), O_RDWR);
-  if (fd < 0) throw RuntimeError("checkpoint \"" + path + "\": cannot open to seal: " + system_message());
-  const auto [bytes, hash] = hash_after_seal(fd, path, false);
-  std::string text = seal_text(bytes, hash);
-  text.resize(kSealBytes, '\0');
-  const bool ok = pwrite(fd, text.data(), text.size(), 0) == static_cast<ssize_t>(text.size()) && ::fsync(fd) == 0;
-  const std::string error = ok ? "" : system_message();
-  ::close(fd);
-  if (!ok) throw RuntimeError("checkpoint \"" + path + "\": cannot write it: " + error);
-}
-
-namespace {
-
-// Checks the seal of `path`; throws InputError saying what is wrong.
-void verify_seal(const std::string& path) {
-  auto fail = [&](const std::string& what) { throw InputError("checkpoint \"" + path + "\": " + what); };
-  std::error_code ec;
-  if (!fs::exists(path, ec)) fail("no such file");
-  if (!fs::is_regular_file(path, ec)) fail("not a regular file");
-  const int fd = ::open(path.c_str(), O_RDONLY);
-  if (fd < 0) fail("cannot open it: " + system_message());
-  char head[kSealBytes + 1] = {};
-  const ssize_t got = pread(fd, head, kSealBytes, 0);
-  std::uint64_t bytes = 0, hash = 0;
-  std::int64_t format = 0;
-  char title[64] = {};
-  const bool parsed = got == static_cast<ssize_t>(kSealBytes) &&
-                      std::sscanf(head, "%63[^\n]\nformat %" SCNd64 "\nbytes %" SCNu64 "\nhash %" SCNx64, title,
-                                  &format, &bytes, &hash) == 4 &&
-                      std::string(title) == kSealTitle;
-  if (!parsed) {
-    ::close(fd);
-    fail(got < static_cast<ssize_t>(kSealBytes)
-             ? "only " + std::to_string(got < 0 ? 0 : got) + " bytes: truncated, or not an fjdem checkpoint"
-             : "no fjdem checkpoint seal at its start: not a checkpoint, or its first bytes are damaged");
-  }
-  if (format != kFormat) {
-    ::close(fd);
-    fail("checkpoint format " + std::to_string(format) + ", this fjdem reads format " + std::to_string(kFormat));
-  }
-  std::pair<std::uint64_t, std::uint64_t> actual;
-  try {
-    actual = hash_after_seal(fd, path, true);
-  } catch (...) {
-    ::close(fd);
-    throw;
-  }
-  ::close(fd);
-  if (actual.first < bytes)
-    fail("truncated: it holds " + std::to_string(actual.first) + " bytes of the " + std::to_string(bytes) +
-         " it was written with");
-  if (actual.first > bytes)
-    fail("it holds " + std::to_string(actual.first) + " bytes, but was written with " + std::to_string(bytes) +
-         ": changed after it was written");
-  if (actual.second != hash)
-    fail("checksum mismatch: its bytes differ from those written (the file is damaged)");
 }
 
 }  // namespace
@@ -248,7 +114,7 @@ CheckpointWriter::CheckpointWriter(const std::string& path) : impl_(std::make_un
     impl_->fail("set up the file properties");
   impl_->file = Hid(H5Fcreate(impl_->temporary.c_str(), H5F_ACC_TRUNC, creation.get(), access.get()), H5Fclose);
   if (!impl_->file.valid()) impl_->fail("create the file");
-  value("format", kFormat);
+  value("format", kCheckpointFormat);
 }
 
 CheckpointWriter::~CheckpointWriter() {
@@ -359,7 +225,7 @@ CheckpointReader::CheckpointReader(const std::string& path) : impl_(std::make_un
   verify_seal(path);
   impl_->file = Hid(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
   if (!impl_->file.valid()) fail("sealed, but HDF5 cannot open it: " + hdf5_message());
-  if (integer("format") != kFormat) fail("not checkpoint format " + std::to_string(kFormat));
+  if (integer("format") != kCheckpointFormat) fail("not checkpoint format " + std::to_string(kCheckpointFormat));
 }
 
 CheckpointReader::~CheckpointReader() = default;
@@ -507,91 +373,6 @@ std::vector<std::string> CheckpointReader::strings(const std::string& name) cons
     if (b) H5free_memory(b);
   }
   return values;
-}
-
-// ---- Paths -----------------------------------------------------------------------------------
-
-std::string default_checkpoint_path(const std::string& output_path) {
-  fs::path p(output_path);
-  p.replace_extension(".ckpt.h5");
-  return p.string();
-}
-
-// ---- Signals ---------------------------------------------------------------------------------
-
-namespace {
-
-volatile std::sig_atomic_t g_stop_signal = 0;
-struct sigaction g_previous_int, g_previous_term;
-
-extern "C" void on_stop_signal(int signal_number) {
-  if (g_stop_signal == signal_number) {
-    // Asked twice: stop at once (the default action of the signal).
-    struct sigaction fallback {};
-    fallback.sa_handler = SIG_DFL;
-    sigemptyset(&fallback.sa_mask);
-    sigaction(signal_number, &fallback, nullptr);
-    raise(signal_number);
-    return;
-  }
-  g_stop_signal = signal_number;
-}
-
-}  // namespace
-
-StopSignals::StopSignals() {
-  g_stop_signal = 0;
-  struct sigaction action {};
-  action.sa_handler = on_stop_signal;
-  sigemptyset(&action.sa_mask);
-  action.sa_flags = SA_RESTART;  // a write() under way when the signal comes completes
-  sigaction(SIGINT, &action, &g_previous_int);
-  sigaction(SIGTERM, &action, &g_previous_term);
-}
-
-StopSignals::~StopSignals() {
-  sigaction(SIGINT, &g_previous_int, nullptr);
-  sigaction(SIGTERM, &g_previous_term, nullptr);
-}
-
-int stop_signal() { return g_stop_signal; }
-
-// ---- Writable files --------------------------------------------------------------------------
-
-void check_writable(const std::string& key, const std::string& path, std::uint64_t bytes_needed) {
-  const std::string head = key + " = \"" + path + "\": ";
-  if (path.empty()) throw InputError(key + ": the file name is empty");
-  fs::path folder = fs::path(path).parent_path();
-  if (folder.empty()) folder = ".";
-  std::error_code ec;
-  if (!fs::is_directory(folder, ec)) {
-    throw InputError(head + "the folder \"" + folder.string() + "\" " +
-                     (fs::exists(folder, ec) ? "is not a folder" : "does not exist"));
-  }
-  if (fs::is_directory(path, ec)) throw InputError(head + "is a folder");
-  // Permissions alone do not tell (root, read-only mounts, quotas): create a file there.
-  const fs::path probe = folder / (".fjdem-probe-" + std::to_string(getpid()));
-  const int fd = ::open(probe.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-  if (fd < 0) {
-    throw InputError(head + "cannot create a file in the folder \"" + folder.string() + "\": " + system_message());
-  }
-  const bool wrote = ::write(fd, "x", 1) == 1;
-  const std::string error = wrote ? "" : system_message();
-  ::close(fd);
-  ::unlink(probe.c_str());
-  if (!wrote) throw InputError(head + "cannot write in the folder \"" + folder.string() + "\": " + error);
-  if (fs::exists(path, ec) && ::access(path.c_str(), W_OK) != 0)
-    throw InputError(head + "the file exists and is not writable: " + system_message());
-  struct statvfs space {};
-  if (statvfs(folder.c_str(), &space) == 0) {
-    const std::uint64_t free_bytes = static_cast<std::uint64_t>(space.f_bavail) * space.f_frsize;
-    if (free_bytes < bytes_needed) {
-      char text[160];
-      std::snprintf(text, sizeof text, "the run needs about %.1f MB there, but only %.1f MB are free",
-                    bytes_needed / 1e6, free_bytes / 1e6);
-      throw InputError(head + text);
-    }
-  }
 }
 
 }  // namespace fjdem
