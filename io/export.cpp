@@ -24,7 +24,7 @@ namespace {
 
 namespace fs = std::filesystem;
 
-// A metadata read that fails its checksum is retried this often (as in io/output.cpp): enough
+// A metadata read that fails its checksum is retried this often (as in io/output_specimen.cpp): enough
 // for a live writer, short on a file whose writer was killed mid-write.
 constexpr unsigned kSwmrReadAttempts = 20;
 
