@@ -61,9 +61,9 @@ function(fjdem_host_only target)
 endfunction()
 
 # io: HDF5 output, XDMF, checkpoints, the scene parser (host only).
-set(FJDEM_SCENE_SOURCE ${CMAKE_CURRENT_SOURCE_DIR}/io/scene.cpp)
-list(REMOVE_ITEM io_SOURCES ${FJDEM_SCENE_SOURCE})
-fjdem_host_only(fjdem_scene ${FJDEM_SCENE_SOURCE})
+set(FJDEM_SCENE_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/io/scene.cpp ${CMAKE_CURRENT_SOURCE_DIR}/io/text.cpp)
+list(REMOVE_ITEM io_SOURCES ${FJDEM_SCENE_SOURCES})
+fjdem_host_only(fjdem_scene ${FJDEM_SCENE_SOURCES})
 add_library(fjdem_io STATIC ${io_SOURCES} $<TARGET_OBJECTS:fjdem_scene>)
 target_include_directories(fjdem_io PUBLIC ${HDF5_INCLUDE_DIRS})
 target_link_libraries(fjdem_io PUBLIC fjdem_core tomlplusplus::tomlplusplus ${HDF5_C_LIBRARIES})

@@ -4,20 +4,17 @@
 
 #include <algorithm>
 #include <climits>
-#include <cmath>
 #include <cstdio>
-#include <cstdlib>
-#include <fstream>
 #include <limits>
 #include <map>
 #include <optional>
 #include <set>
-#include <sstream>
 #include <variant>
 
 #include <toml++/toml.h>
 
 #include "core/errors.hpp"
+#include "io/text.hpp"
 
 namespace fjdem {
 namespace {
@@ -190,70 +187,21 @@ Field field_of(const Key& key) {
 
 // ---- Values as text, in TOML syntax -------------------------------------------------------
 
-// The shortest %g form that reads back to the same double, kept a TOML float.
-std::string format_real(double v) {
-  char buf[32];
-  for (int digits = 15; digits <= 17; ++digits) {
-    std::snprintf(buf, sizeof buf, "%.*g", digits, v);
-    if (std::strtod(buf, nullptr) == v) break;
-  }
-  std::string s = buf;
-  if (s.find_first_of(".en") == std::string::npos) s += ".0";
-  return s;
-}
-
-std::string format_string(const std::string& s) {
-  std::string out = "\"";
-  for (char c : s) {
-    switch (c) {
-      case '"': out += "\\\""; break;
-      case '\\': out += "\\\\"; break;
-      case '\n': out += "\\n"; break;
-      case '\t': out += "\\t"; break;
-      case '\r': out += "\\r"; break;
-      default:
-        if (static_cast<unsigned char>(c) < 0x20 || c == 0x7f) {
-          char buf[8];
-          std::snprintf(buf, sizeof buf, "\\u%04x", static_cast<unsigned>(c));
-          out += buf;
-        } else {
-          out += c;
-        }
-    }
-  }
-  return out + "\"";
-}
-
 std::string format_vector(const double* v, std::size_t n) {
   std::string out = "[";
-  for (std::size_t i = 0; i < n; ++i) out += (i ? ", " : "") + format_real(v[i]);
+  for (std::size_t i = 0; i < n; ++i) out += (i ? ", " : "") + toml_real(v[i], kPlainDigits);
   return out + "]";
-}
-
-// A value given in the file or in --set, for error messages: one line.
-std::string node_text(const toml::node& node) {
-  if (auto* f = node.as_floating_point()) return format_real(f->get());
-  if (auto* s = node.as_string()) return format_string(s->get());
-  if (auto* a = node.as_array()) {
-    std::string out = "[";
-    for (std::size_t i = 0; i < a->size(); ++i) out += (i ? ", " : "") + node_text(*a->get(i));
-    return out + "]";
-  }
-  if (node.is_table()) return "{...}";
-  std::ostringstream os;
-  node.visit([&os](const auto& n) { os << n; });
-  return os.str();
 }
 
 // A key's value in a scene.
 std::string value_text(const Key& key, Scene& scene) {
   struct Format {
     int dimension;
-    std::string operator()(double* v) const { return format_real(*v); }
+    std::string operator()(double* v) const { return toml_real(*v, kPlainDigits); }
     std::string operator()(int* v) const { return std::to_string(*v); }
     std::string operator()(std::uint64_t* v) const { return std::to_string(*v); }
     std::string operator()(bool* v) const { return *v ? "true" : "false"; }
-    std::string operator()(std::string* v) const { return format_string(*v); }
+    std::string operator()(std::string* v) const { return toml_string(*v); }
     std::string operator()(std::array<double, 3>* v) const {
       return format_vector(v->data(), dimension == 3 ? 3 : 2);
     }
@@ -264,10 +212,7 @@ std::string value_text(const Key& key, Scene& scene) {
 // ---- What is allowed -----------------------------------------------------------------------
 
 std::string range_text(const Range& r) {
-  auto num = [](double v) {
-    std::string s = format_real(v);
-    return s.size() > 2 && s.compare(s.size() - 2, 2, ".0") == 0 ? s.substr(0, s.size() - 2) : s;
-  };
+  auto num = [](double v) { return shortest_real(v, kPlainDigits); };
   if (r.lo == -kInf && r.hi == kInf) return "";
   if (r.hi == kInf) return (r.lo_open ? "> " : ">= ") + num(r.lo);
   if (r.lo == -kInf) return (r.hi_open ? "< " : "<= ") + num(r.hi);
@@ -310,10 +255,6 @@ std::vector<std::string> split(const std::string& text, char separator) {
   return parts;
 }
 
-bool contains(const std::vector<std::string>& names, const std::string& name) {
-  return std::find(names.begin(), names.end(), name) != names.end();
-}
-
 // ---- Reading -------------------------------------------------------------------------------
 
 std::vector<std::string> top_level_keys() {
@@ -339,26 +280,6 @@ std::vector<std::string> keys_of(const std::string& section) {
   return names;
 }
 
-std::string joined(const std::vector<std::string>& names, const char* before = "",
-                   const char* after = "") {
-  std::string out;
-  for (const std::string& n : names) out += (out.empty() ? "" : ", ") + (before + n + after);
-  return out;
-}
-
-// A finite float or an integer, as a double.
-std::optional<double> number(const toml::node& node) {
-  double v = 0;
-  if (auto* f = node.as_floating_point()) {
-    v = f->get();
-  } else if (auto* i = node.as_integer()) {
-    v = static_cast<double>(i->get());
-  } else {
-    return std::nullopt;
-  }
-  return std::isfinite(v) ? std::optional<double>(v) : std::nullopt;
-}
-
 struct Reader {
   std::string source_name;
   toml::table root;
@@ -376,12 +297,12 @@ struct Reader {
   // "scene.toml:12" or "--set".
   std::string where(const std::string& path, const toml::node& node) const {
     if (set_by_override(path)) return "--set";
-    return source_name + ":" + std::to_string(node.source().begin.line);
+    return source_line(source_name, node);
   }
 
   [[noreturn]] void fail(const std::string& path, const toml::node& node,
                          const std::string& message) const {
-    throw InputError(where(path, node) + ": " + path + " = " + node_text(node) + ": " + message);
+    throw InputError(value_message(where(path, node), path, node_text(node, ValueStyle::kToml), message));
   }
 
   // A failed cross-key check: names `key`, what is wrong, and the `other` key it conflicts with.
@@ -392,11 +313,12 @@ struct Reader {
     std::string where = source_name, value = value_text(key_named(key), scene) + " (default)";
     if (key_at != given.end()) {
       where = key_at->second;
-      value = node_text(*root.at_path(key).node());
+      value = node_text(*root.at_path(key).node(), ValueStyle::kToml);
     }
     std::string other_where = other_at == given.end() ? "default" : other_at->second;
-    throw InputError(where + ": " + key + " = " + value + ": " + message + " (" + other + " = " +
-                     value_text(key_named(other), scene) + ", " + other_where + ")");
+    throw InputError(value_message(where, key, value,
+                                   message + " (" + other + " = " + value_text(key_named(other), scene) +
+                                       ", " + other_where + ")"));
   }
 
   [[noreturn]] void reject(const Key& key, const toml::node& node) const {
@@ -404,7 +326,7 @@ struct Reader {
   }
 
   void read(const Key& key, const toml::node& node, double& out) const {
-    std::optional<double> v = number(node);
+    std::optional<double> v = finite_number(node);
     if (!v || !key.range.contains(*v)) reject(key, node);
     out = *v;
   }
@@ -443,7 +365,7 @@ struct Reader {
     if (!a || a->size() < 2 || a->size() > 3) reject(key, node);
     std::array<double, 3> v{0.0, 0.0, 0.0};
     for (std::size_t i = 0; i < a->size(); ++i) {
-      std::optional<double> component = number(*a->get(i));
+      std::optional<double> component = finite_number(*a->get(i));
       if (!component || !key.range.contains(*component)) reject(key, node);
       v[i] = *component;
     }
@@ -454,22 +376,21 @@ struct Reader {
   // Unknown tables and keys, and sections that are not tables.
   void check_names() const {
     const std::vector<std::string> top = top_level_keys(), tables = sections();
-    const std::string allowed = "allowed: " + joined(top) + ", " + joined(tables, "[", "]");
+    const std::string allowed = joined(top) + ", " + joined(tables, "[", "]");
     for (auto&& [name_key, node] : root) {
       std::string name(name_key.str());
       if (contains(top, name)) continue;
       if (!contains(tables, name)) {
         if (node.is_table())
-          throw InputError(where(name, node) + ": [" + name + "]: unknown table; " + allowed);
-        fail(name, node, "unknown key; " + allowed);
+          throw InputError(where(name, node) + ": [" + name + "]: unknown table; allowed: " + allowed);
+        fail(name, node, unknown_key_message("", allowed));
       }
       if (!node.is_table()) fail(name, node, "must be a table [" + name + "]");
       const std::vector<std::string> members = keys_of(name);
       for (auto&& [member_key, member] : *node.as_table()) {
         std::string member_name(member_key.str());
         if (!contains(members, member_name))
-          fail(name + "." + member_name, member,
-               "unknown key; allowed in [" + name + "]: " + joined(members));
+          fail(name + "." + member_name, member, unknown_key_message(name, joined(members)));
       }
     }
   }
@@ -583,12 +504,7 @@ Scene parse_scene(const std::string& text, const std::string& source_name,
                   const std::vector<std::string>& overrides) {
   Reader reader;
   reader.source_name = source_name;
-  try {
-    reader.root = toml::parse(text, std::string_view(source_name));
-  } catch (const toml::parse_error& e) {
-    throw InputError(source_name + ":" + std::to_string(e.source().begin.line) +
-                     ": TOML syntax error: " + std::string(e.description()));
-  }
+  reader.root = parse_toml(text, source_name);
   for (const std::string& o : overrides) apply_override(reader, o);
 
   Scene scene;
@@ -602,12 +518,7 @@ Scene parse_scene(const std::string& text, const std::string& source_name,
 }
 
 Scene load_scene(const std::string& path, const std::vector<std::string>& overrides) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw InputError(path + ": cannot read the scene file");
-  std::ostringstream text;
-  text << in.rdbuf();
-  if (in.bad()) throw InputError(path + ": cannot read the scene file");
-  return parse_scene(text.str(), path, overrides);
+  return parse_scene(read_text_file(path, "the scene file"), path, overrides);
 }
 
 std::vector<std::pair<std::string, std::string>> resolved_parameters(const Scene& scene) {
