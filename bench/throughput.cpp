@@ -203,6 +203,9 @@ int measure_scene_phases(const std::string& scene_path, const std::vector<std::s
     std::printf("%s|%.4f|%.1f\n", phase.c_str(), 1e3 * seconds / std::max(1L, summary.steps),
                 100.0 * seconds / timer.wall_seconds());
   print_transfers("host<->device, the whole test", transfers, summary.steps);
+  print_transfers("host<->device, the loading stage",
+                  {summary.loading_readbacks, summary.loading_copies_to_host, summary.loading_copies_to_device},
+                  summary.loading_steps);
   return 0;
 }
 

@@ -1,4 +1,4 @@
-// The membrane and the virtual DIC in a laboratory test (lab/laboratory.cpp calls these at a few
+// The membrane and the virtual DIC in a laboratory test (lab/laboratory_test.cpp calls these at a few
 // points): the membrane replaces the lateral walls and carries sigma3, the platens servo on its
 // cross-section during the isotropic stage, and the DIC evaluates from the start of axial
 // loading. Tables and frames written: docs/output.md (membrane, dic, dic_stages, dic_frames,

@@ -1,4 +1,4 @@
-// Small triaxial tests in the membrane, end to end (lab/laboratory.cpp with loading.lateral =
+// Small triaxial tests in the membrane, end to end (lab/laboratory_test.cpp with loading.lateral =
 // "membrane"), and the virtual DIC on them.
 #include <catch2/catch.hpp>
 #include <unistd.h>

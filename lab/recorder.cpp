@@ -1,0 +1,315 @@
+#include "lab/recorder.hpp"
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <csignal>
+#include <cstdio>
+#include <filesystem>
+
+#include "analysis/bvalue.hpp"
+#include "core/profiling.hpp"
+#include "io/checkpoint.hpp"
+#include "kernels/damage.hpp"
+#include "kernels/flat_joint.hpp"
+#include "lab/tables.hpp"
+#include "core/transfer.hpp"
+
+namespace fjdem {
+
+namespace {
+
+const char* signal_name(int signal_number) {
+  return signal_number == SIGINT ? "SIGINT" : signal_number == SIGTERM ? "SIGTERM" : "a signal";
+}
+
+}  // namespace
+
+template <int Dim>
+Recorder<Dim>::Recorder(const Scene& scene, const Particles<Dim>& particles, Simulation<Dim>& sim,
+                        RunSummary& summary)
+    : scene_(scene), particles_(particles), sim_(sim), summary_(summary) {
+  if (scene.fabric.enabled) fabric_ = std::make_unique<ContactFabric<Dim>>(scene.fabric.rose_bins, kLoadingAxis);
+  if (scene.acoustic_emission.enabled)
+    ae_.emplace(AeClassification{scene.acoustic_emission.tensile_threshold, scene.acoustic_emission.compressive_threshold});
+}
+
+template <int Dim>
+void Recorder<Dim>::attach(OutputFile& out, XdmfRecorder& xdmf) {
+  out_ = &out;
+  xdmf_ = &xdmf;
+}
+
+template <int Dim>
+void Recorder<Dim>::remember_installed_bonds() {
+  installed_bonds_ = bonded_elements_per_particle<Dim>(sim_.contacts(), sim_.joints(), particles_.count);
+  bonded_joint_keys_ = bonded_joint_keys<Dim>(sim_.contacts(), sim_.joints());
+}
+
+template <int Dim>
+void Recorder<Dim>::write_frame() {
+  const ProfilingRegion region(kOutputRegion);
+  auto host = [](auto view) {
+    auto h = Kokkos::create_mirror_view(view);
+    copy_to_host(h, view);
+    return std::vector<double>(h.data(), h.data() + h.size());
+  };
+  const auto& p = particles_;
+  drain_cracks();  // a frame shows the cracks formed up to it (io/xdmf.hpp)
+  std::vector<double> damage(p.count, 0.0);
+  if (scene_.flat_joint.enabled) damage = host(particle_damage<Dim>(sim_.contacts(), sim_.joints(), installed_bonds_));
+  const std::uint64_t joints = write_joint_rows();
+  out_->append_row("frame_rows", {static_cast<double>(sim_.step_count()), static_cast<double>(out_->rows("cracks")),
+                                  static_cast<double>(out_->rows("ae_events"))});
+  // The frame's fields by name from the particles' one field list; damage is derived.
+  std::vector<std::vector<double>> fields;
+  for (const auto& field : frame_fields<Dim>()) {
+    if (field.name == "damage") {
+      fields.push_back(std::move(damage));
+      continue;
+    }
+    Particles<Dim>::visit_fields(p, [&](const char* name, const auto& view) {
+      if (field.name == name) fields.push_back(host(view));
+    });
+  }
+  out_->append_frame(sim_.step_count(), sim_.time(), fields);
+  xdmf_->add_frame(*out_, sim_.step_count(), sim_.time(), joints);
+  if (fabric_) {
+    const RoseHistogram rose = fabric_->rose(particles_, sim_.contacts(), sim_.joints());
+    for (const auto& row : fabric_rose_rows(rose, sim_.step_count(), sim_.time())) out_->append_row("fabric_rose", row);
+  }
+}
+
+template <int Dim>
+std::uint64_t Recorder<Dim>::write_joint_rows() {
+  if (!scene_.flat_joint.enabled) return 0;
+  const JointRows rows = joint_rows<Dim>(sim_.contacts(), sim_.joints(), bonded_joint_keys_);
+  auto integers = [](auto view) {
+    auto h = mirror_on_host(view);
+    return RowValues{{}, std::vector<std::int64_t>(h.data(), h.data() + h.size())};
+  };
+  auto reals = [](auto view) {
+    auto h = mirror_on_host(view);
+    return RowValues{std::vector<double>(h.data(), h.data() + h.size()), {}};
+  };
+  out_->append_frame_rows("joint_frames", rows.count,
+                          {integers(rows.pairs), integers(rows.state), integers(rows.bonded), reals(rows.normal_force),
+                           reals(rows.shear_force)});
+  return static_cast<std::uint64_t>(rows.count);
+}
+
+template <int Dim>
+void Recorder<Dim>::drain_cracks() {
+  for (const Crack& c : sim_.drain_cracks()) {
+    (c.type == kTensionCrack ? summary_.tension_cracks : summary_.shear_cracks)++;
+    out_->append_row("cracks", {static_cast<double>(c.step), c.time, static_cast<double>(c.type), c.position[0],
+                               c.position[1], c.position[2], static_cast<double>(c.first),
+                               static_cast<double>(c.second), static_cast<double>(c.element)});
+  }
+}
+
+template <int Dim>
+void Recorder<Dim>::sample(const SpecimenMeasure& m, const EnergyBalance& e, double axial_strain,
+                           double lateral_strain, double volumetric_strain) {
+  if (scene_.flat_joint.enabled) summary_.bonds_intact = sim_.joint_counts().bonded_elements;
+  const double work_scale = std::max({std::fabs(e.wall_work), e.stored(), 1e-300});
+  out_->append_row("time_series",
+                   {static_cast<double>(sim_.step_count()), sim_.time(), axial_strain, lateral_strain,
+                    volumetric_strain, m.axial_stress, m.lateral_stress, m.axial_stress - m.lateral_stress,
+                    static_cast<double>(summary_.bonds_intact), static_cast<double>(summary_.tension_cracks),
+                    static_cast<double>(summary_.shear_cracks), e.kinetic, e.elastic, e.slip_and_viscous, e.damping,
+                    e.bond_breakage, e.wall_work, e.error() / work_scale, sim_.unbalanced_force_ratio(),
+                    sim_.coordination()});
+  if (++rows_ % 50 == 0) out_->flush();
+  if (fabric_ && rows_ % scene_.fabric.interval == 0) write_fabric_row(axial_strain);
+  if (ae_) {
+    if (loading_stage_) ae_->strain().add(sim_.step_count(), axial_strain);
+    record_acoustic_emission(false);
+  }
+}
+
+template <int Dim>
+void Recorder<Dim>::begin_loading() {
+  loading_stage_ = true;
+  if (ae_) ae_->strain().add(sim_.step_count(), 0.0);  // axial strain counts from here
+  if (fabric_) write_fabric_row(0.0);  // the start of loading: the strain is counted from here
+}
+
+// Stage bounds also as steps and times (the first loading sample at or past each strain bound),
+// for per-stage statistics.
+template <int Dim>
+void Recorder<Dim>::write_curve_analysis(const std::vector<long>& steps, const std::vector<double>& times,
+                                         const std::vector<CurvePoint>& curve, long start_step, double start_time,
+                                         double confining_stress) {
+  const auto& c = summary_.curve;
+  out_->append_row("curve_analysis",
+                   {static_cast<double>(start_step), start_time, confining_stress, summary_.peak_stress, c.peak,
+                    c.strain_at_peak, c.modulus, c.initial_modulus, c.poisson_ratio, c.compaction_strain,
+                    c.crack_initiation_stress, c.crack_damage_stress, c.valid ? 1.0 : 0.0});
+  if (!c.valid || curve.empty()) return;
+  auto sample_at = [&](double strain) {
+    std::size_t k = 0;
+    while (k + 1 < curve.size() && curve[k].axial_strain < strain) ++k;
+    return k;
+  };
+  for (std::size_t s = 0; s < c.stages.size(); ++s) {
+    const auto& st = c.stages[s];
+    const std::size_t from = s == 0 ? 0 : sample_at(st.strain_from);
+    const std::size_t to = s + 1 == c.stages.size() ? curve.size() - 1 : sample_at(st.strain_to);
+    out_->append_row("damage_stages",
+                     {static_cast<double>(s + 1), st.strain_from, st.strain_to, st.stress_from, st.stress_to, st.cracks,
+                      static_cast<double>(s == 0 ? start_step : steps[from]), static_cast<double>(steps[to]),
+                      s == 0 ? start_time : times[from], times[to]});
+  }
+}
+
+template <int Dim>
+void Recorder<Dim>::write_fabric_row(double axial_strain) {
+  const auto sums = fabric_->sums(particles_, sim_.contacts(), sim_.joints());
+  std::array<FabricMeasures, kFabricClasses> classes;
+  for (int c = 0; c < kFabricClasses; ++c) classes[c] = fabric_measures(sums[c], Dim, fabric_->loading_axis());
+  out_->append_row("fabric", fabric_row(Dim, sim_.step_count(), sim_.time(), axial_strain, classes));
+  last_fabric_step_ = sim_.step_count();
+  if (loading_stage_) fabric_trace_.push_back(fabric_point(axial_strain, classes));
+}
+
+// The first and last rows of the loading stage and the row nearest the peak.
+template <int Dim>
+void Recorder<Dim>::summarise_fabric(double axial_strain, double strain_at_peak) {
+  if (!fabric_) return;
+  if (sim_.step_count() != last_fabric_step_) write_fabric_row(axial_strain);
+  auto& f = summary_.fabric;
+  f.enabled = true;
+  f.start = fabric_trace_.front();
+  f.end = fabric_trace_.back();
+  f.peak = *std::min_element(fabric_trace_.begin(), fabric_trace_.end(), [&](const FabricPoint& a, const FabricPoint& b) {
+    return std::fabs(a.axial_strain - strain_at_peak) < std::fabs(b.axial_strain - strain_at_peak);
+  });
+}
+
+template <int Dim>
+void Recorder<Dim>::record_acoustic_emission(bool all) {
+  const ProfilingRegion region(kAeRegion);
+  for (const auto& row : ae_->add(sim_.drain_ae_events(all))) out_->append_row("ae_events", row);
+}
+
+template <int Dim>
+void Recorder<Dim>::finish_acoustic_emission() {
+  record_acoustic_emission(true);
+  out_->overwrite_column("ae_events", "damage_stage", ae_->assign_stages(summary_.curve));
+  const auto& params = scene_.acoustic_emission;
+  summary_.acoustic_emission = analyse_catalogue(ae_->events(), params.magnitude_bin, params.window_events);
+  summary_.acoustic_emission.peak_held = sim_.ae_peak_events_held();
+}
+
+template <int Dim>
+void Recorder<Dim>::finish() {
+  drain_cracks();
+  if (ae_) finish_acoustic_emission();
+  write_frame();
+}
+
+template <int Dim>
+void Recorder<Dim>::write_checkpoint(const std::function<void(StateWriter&)>& save_laboratory) {
+  const ProfilingRegion region(kOutputRegion);
+  const auto begin = std::chrono::steady_clock::now();
+  const auto sizes = out_->dataset_sizes();  // writes the rows so far: the file holds what is counted
+  CheckpointWriter w(checkpoints_.path);
+  {
+    namespace fs = std::filesystem;
+    auto g = w.group("run");
+    w.value("fjdem_version", FJDEM_VERSION);
+    w.value("backend", Kokkos::DefaultExecutionSpace::name());
+    w.value("dimension", Dim);
+    w.value("step", sim_.step_count());
+    // The output relative to the checkpoint's folder, so that the two can move together.
+    const fs::path folder = fs::absolute(checkpoints_.path).parent_path();
+    w.value("output", fs::absolute(out_->path()).lexically_relative(folder).string());
+    w.value("output_absolute", fs::absolute(out_->path()).string());
+    w.value("output_created", out_->created());
+    std::vector<std::string> keys, values;
+    for (const auto& [k, v] : resolved_parameters(scene_)) {
+      keys.push_back(k);
+      values.push_back(v);
+    }
+    w.strings("scene_keys", keys);
+    w.strings("scene_values", values);
+  }
+  {
+    auto g = w.group("output");
+    std::vector<std::string> names;
+    std::vector<std::uint64_t> entries;
+    for (const auto& [name, n] : sizes) {
+      names.push_back(name);
+      entries.push_back(n);
+    }
+    w.strings("datasets", names);
+    w.vector("entries", entries);
+  }
+  {
+    auto g = w.group("simulation");
+    sim_.save_state(w);
+  }
+  {
+    auto g = w.group("laboratory");
+    save_laboratory(w);
+  }
+  w.commit();
+  checkpoints_.last_step = sim_.step_count();
+  checkpoints_.last_path = checkpoints_.path;
+  checkpoints_.last_time = std::chrono::steady_clock::now();
+  last_checkpoint_bytes_ = w.bytes();
+  last_checkpoint_seconds_ = std::chrono::duration<double>(checkpoints_.last_time - begin).count();
+}
+
+template <int Dim>
+void Recorder<Dim>::resumed_from(const std::string& path) {
+  checkpoints_.last_step = sim_.step_count();
+  checkpoints_.last_path = path;
+}
+
+// After a checkpoint, with the output flushed.
+template <int Dim>
+void Recorder<Dim>::stop(int signal_number, const std::string& stage) {
+  out_->flush();
+  std::string message = std::string("stopped by ") + signal_name(signal_number) + " at step " +
+                        std::to_string(sim_.step_count()) + " (" + stage + "); the output \"" + out_->path() +
+                        "\" holds everything up to here; ";
+  char size[96];
+  std::snprintf(size, sizeof size, " (%.3g MB, written in %.3g s)", last_checkpoint_bytes_ / 1e6,
+                last_checkpoint_seconds_);
+  message += "checkpoint \"" + checkpoints_.path + "\"" + size + "; go on with: fjdem run " + checkpoints_.scene_path +
+             " --restart " + checkpoints_.path + (scene_.overrides.empty() ? "" : " and the same --set overrides");
+  throw Interrupted(message, signal_number);
+}
+
+template <int Dim>
+std::string Recorder<Dim>::files_after_fault() const {
+  std::string text = "; the output \"" + (out_ ? out_->path() : std::string()) + "\" holds the run up to its last flush";
+  if (checkpoints_.last_step >= 0)
+    text += "; the last checkpoint, \"" + checkpoints_.last_path + "\", is of step " + std::to_string(checkpoints_.last_step);
+  return text;
+}
+
+template <int Dim>
+void Recorder<Dim>::save_state(StateWriter& w) const {
+  w.records("fabric_trace", fabric_trace_);
+  if (ae_) {
+    auto g = w.group("acoustic_emission");
+    ae_->save_checkpoint(w);
+  }
+}
+
+template <int Dim>
+void Recorder<Dim>::load_state(StateReader& r) {
+  fabric_trace_ = r.records<FabricPoint>("fabric_trace");
+  if (ae_) {
+    auto g = r.group("acoustic_emission");
+    ae_->load_checkpoint(r);
+  }
+}
+
+template class Recorder<2>;
+template class Recorder<3>;
+
+}  // namespace fjdem
