@@ -49,22 +49,34 @@ target_link_libraries(fjdem_coupling PUBLIC fjdem_core Eigen3::Eigen)
 target_compile_definitions(fjdem_coupling PUBLIC EIGEN_NO_CUDA)
 target_compile_options(fjdem_coupling PRIVATE ${FJDEM_WARNINGS})
 
-# Sources that include toml++ are host code that must not include Kokkos: they are built without
-# Kokkos, so that a CUDA build compiles them with the host compiler (nvcc 13 cannot parse
-# toml++ 3.3's table.h). docs/gpu.md
+# Host code in a layer that also uses Kokkos: built without Kokkos, as an object library whose
+# objects join the layer's library. Kokkos's launcher hands every source of a target that links
+# Kokkos to nvcc_wrapper, and nvcc costs several times what g++ does per file, so a CUDA build
+# compiles these with the host compiler; a listed file that reached a Kokkos header would fail to
+# compile. The toml++ sources must be here (nvcc 13 cannot parse toml++ 3.3's table.h). docs/gpu.md
 function(fjdem_host_only target)
   add_library(${target} OBJECT ${ARGN})
   target_include_directories(${target} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${HDF5_INCLUDE_DIRS})
   target_link_libraries(${target} PRIVATE Eigen3::Eigen tomlplusplus::tomlplusplus)
-  target_compile_definitions(${target} PRIVATE FJDEM_VERSION="${PROJECT_VERSION}" EIGEN_NO_CUDA)
+  target_compile_definitions(${target} PRIVATE FJDEM_VERSION="${PROJECT_VERSION}" EIGEN_NO_CUDA ${HDF5_DEFINITIONS})
   target_compile_options(${target} PRIVATE ${FJDEM_WARNINGS})
 endfunction()
+# The sources of `layer` named (without folder) in ARGN move from ${layer}_SOURCES into
+# fjdem_${layer}_host.
+macro(fjdem_host_sources layer)
+  set(fjdem_listed)
+  foreach(name ${ARGN})
+    list(APPEND fjdem_listed ${CMAKE_CURRENT_SOURCE_DIR}/${layer}/${name})
+  endforeach()
+  list(REMOVE_ITEM ${layer}_SOURCES ${fjdem_listed})
+  fjdem_host_only(fjdem_${layer}_host ${fjdem_listed})
+endmacro()
 
-# io: HDF5 output, XDMF, checkpoints, the scene parser (host only).
-set(FJDEM_SCENE_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/io/scene.cpp ${CMAKE_CURRENT_SOURCE_DIR}/io/text.cpp)
-list(REMOVE_ITEM io_SOURCES ${FJDEM_SCENE_SOURCES})
-fjdem_host_only(fjdem_scene ${FJDEM_SCENE_SOURCES})
-add_library(fjdem_io STATIC ${io_SOURCES} $<TARGET_OBJECTS:fjdem_scene>)
+# io: HDF5 output, XDMF, checkpoints, the scene parser; only the checkpoint files see Kokkos
+# (core/state_archive.hpp saves Views).
+fjdem_host_sources(io export.cpp hdf5.cpp output.cpp output_datasets.cpp output_frames.cpp output_specimen.cpp
+                   output_tables.cpp run_tables.cpp scene.cpp text.cpp xdmf.cpp)
+add_library(fjdem_io STATIC ${io_SOURCES} $<TARGET_OBJECTS:fjdem_io_host>)
 target_include_directories(fjdem_io PUBLIC ${HDF5_INCLUDE_DIRS})
 target_link_libraries(fjdem_io PUBLIC fjdem_core tomlplusplus::tomlplusplus ${HDF5_C_LIBRARIES})
 target_compile_definitions(fjdem_io PUBLIC FJDEM_VERSION="${PROJECT_VERSION}" ${HDF5_DEFINITIONS})
@@ -81,7 +93,8 @@ target_compile_definitions(fjdem_analysis PUBLIC ${HDF5_DEFINITIONS} EIGEN_NO_CU
 target_compile_options(fjdem_analysis PRIVATE ${FJDEM_WARNINGS})
 
 # lab: specimen, packing, the laboratory stages, run/series/restart, summary.
-add_library(fjdem_lab STATIC ${lab_SOURCES})
+fjdem_host_sources(lab ae_report.cpp progress.cpp summary.cpp)
+add_library(fjdem_lab STATIC ${lab_SOURCES} $<TARGET_OBJECTS:fjdem_lab_host>)
 target_link_libraries(fjdem_lab PUBLIC fjdem_analysis fjdem_io fjdem_coupling fjdem_core)
 target_compile_options(fjdem_lab PRIVATE ${FJDEM_WARNINGS})
 
@@ -112,7 +125,16 @@ if(FJDEM_BUILD_TESTS)
   include(CTest)
   include(Catch)
   file(GLOB_RECURSE FJDEM_TEST_SOURCES CONFIGURE_DEPENDS tests/*.cpp)
-  add_executable(fjdem_tests ${FJDEM_TEST_SOURCES})
+  # Test files that use no Kokkos, compiled by the host compiler (as fjdem_host_only).
+  set(FJDEM_HOST_TEST_SOURCES tests/analysis/test_curve.cpp tests/coupling/test_membrane.cpp tests/io/test_output.cpp
+                              tests/io/test_scene.cpp tests/lab/test_packing.cpp)
+  list(TRANSFORM FJDEM_HOST_TEST_SOURCES PREPEND ${CMAKE_CURRENT_SOURCE_DIR}/)
+  list(REMOVE_ITEM FJDEM_TEST_SOURCES ${FJDEM_HOST_TEST_SOURCES})
+  fjdem_host_only(fjdem_tests_host ${FJDEM_HOST_TEST_SOURCES})
+  target_link_libraries(fjdem_tests_host PRIVATE Catch2::Catch2)
+  target_compile_definitions(fjdem_tests_host PRIVATE FJDEM_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}"
+                                                      FJDEM_BINARY="$<TARGET_FILE:fjdem>")
+  add_executable(fjdem_tests ${FJDEM_TEST_SOURCES} $<TARGET_OBJECTS:fjdem_tests_host>)
   target_link_libraries(fjdem_tests PRIVATE fjdem_calibrate fjdem_lab Catch2::Catch2)
   target_compile_definitions(fjdem_tests PRIVATE FJDEM_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}"
                                                  FJDEM_BINARY="$<TARGET_FILE:fjdem>")
