@@ -82,8 +82,11 @@ target_link_libraries(fjdem_io PUBLIC fjdem_core tomlplusplus::tomlplusplus ${HD
 target_compile_definitions(fjdem_io PUBLIC FJDEM_VERSION="${PROJECT_VERSION}" ${HDF5_DEFINITIONS})
 target_compile_options(fjdem_io PRIVATE ${FJDEM_WARNINGS})
 # `fjdem report` runs this script (io/export.cpp); FJDEM_REPORT_SCRIPT in the environment overrides it.
-set_property(SOURCE io/export.cpp APPEND PROPERTY COMPILE_DEFINITIONS
-             FJDEM_REPORT_SCRIPT="${CMAKE_CURRENT_SOURCE_DIR}/scripts/report/report.py")
+# A generated header, not a -D: in a CUDA build Kokkos's launcher loses the quotes of a string
+# definition on its way to the host compiler.
+file(CONFIGURE OUTPUT ${CMAKE_CURRENT_BINARY_DIR}/generated/fjdem_report_script.hpp
+     CONTENT "#define FJDEM_REPORT_SCRIPT \"${CMAKE_CURRENT_SOURCE_DIR}/scripts/report/report.py\"\n")
+target_include_directories(fjdem_io_host PRIVATE ${CMAKE_CURRENT_BINARY_DIR}/generated)
 
 # analysis: host post-processing. No Kokkos: the library does not see its headers.
 add_library(fjdem_analysis STATIC ${analysis_SOURCES})
@@ -125,16 +128,7 @@ if(FJDEM_BUILD_TESTS)
   include(CTest)
   include(Catch)
   file(GLOB_RECURSE FJDEM_TEST_SOURCES CONFIGURE_DEPENDS tests/*.cpp)
-  # Test files that use no Kokkos, compiled by the host compiler (as fjdem_host_only).
-  set(FJDEM_HOST_TEST_SOURCES tests/analysis/test_curve.cpp tests/coupling/test_membrane.cpp tests/io/test_output.cpp
-                              tests/io/test_scene.cpp tests/lab/test_packing.cpp)
-  list(TRANSFORM FJDEM_HOST_TEST_SOURCES PREPEND ${CMAKE_CURRENT_SOURCE_DIR}/)
-  list(REMOVE_ITEM FJDEM_TEST_SOURCES ${FJDEM_HOST_TEST_SOURCES})
-  fjdem_host_only(fjdem_tests_host ${FJDEM_HOST_TEST_SOURCES})
-  target_link_libraries(fjdem_tests_host PRIVATE Catch2::Catch2)
-  target_compile_definitions(fjdem_tests_host PRIVATE FJDEM_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}"
-                                                      FJDEM_BINARY="$<TARGET_FILE:fjdem>")
-  add_executable(fjdem_tests ${FJDEM_TEST_SOURCES} $<TARGET_OBJECTS:fjdem_tests_host>)
+  add_executable(fjdem_tests ${FJDEM_TEST_SOURCES})
   target_link_libraries(fjdem_tests PRIVATE fjdem_calibrate fjdem_lab Catch2::Catch2)
   target_compile_definitions(fjdem_tests PRIVATE FJDEM_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}"
                                                  FJDEM_BINARY="$<TARGET_FILE:fjdem>")

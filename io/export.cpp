@@ -15,9 +15,7 @@
 #include "core/errors.hpp"
 #include "io/hdf5.hpp"
 
-#ifndef FJDEM_REPORT_SCRIPT
-#define FJDEM_REPORT_SCRIPT "scripts/report/report.py"
-#endif
+#include <fjdem_report_script.hpp>  // FJDEM_REPORT_SCRIPT, written by CMakeLists.txt
 
 namespace fjdem {
 namespace {
