@@ -357,11 +357,12 @@ KOKKOS_INLINE_FUNCTION JointStep<Dim> flat_joint_step(const FlatJointLaw& law, c
   return out;
 }
 
-// The same for one joint on the host (tests): the element table made on the spot.
+// The same for one joint (the tests): the element table made on the spot.
 template <int Dim, class Elements>
-JointStep<Dim> flat_joint_step(const FlatJointLaw& law, const Vec<Dim>& xa, const Spin<Dim>& wa, double ra,
-                               const Vec<Dim>& xb, const Spin<Dim>& wb, double rb, const PairGeometry<Dim>& g,
-                               double dt, Vec<Dim>& t1, const Elements& elem) {
+KOKKOS_INLINE_FUNCTION JointStep<Dim> flat_joint_step(const FlatJointLaw& law, const Vec<Dim>& xa, const Spin<Dim>& wa,
+                                                      double ra, const Vec<Dim>& xb, const Spin<Dim>& wb, double rb,
+                                                      const PairGeometry<Dim>& g, double dt, Vec<Dim>& t1,
+                                                      const Elements& elem) {
   return flat_joint_step<Dim>(law, element_table(law), xa, wa, ra, xb, wb, rb, g, dt, t1, elem);
 }
 

@@ -9,6 +9,7 @@
 #include "core/simulation.hpp"
 #include "coupling/membrane_coupling.hpp"
 #include "kernels/membrane_contact.hpp"
+#include "tests/spaces.hpp"
 #include "tests/support.hpp"
 
 using namespace fjdem;
@@ -28,22 +29,48 @@ Membrane<3> drum(double side, int n, const MembraneMaterial& material, double st
   return membrane;
 }
 
+// A contact force f at the point of a facet (corners `corner`) closest to p, split onto the corners.
+template <int Dim>
+struct FacetSplit {
+  FacetPoint<Dim> closest;
+  Vec<Dim> share[Dim];
+};
+
+template <int Dim>
+struct FacetCorners {  // a lambda captures arrays inside a struct only
+  Vec<Dim> at[Dim];
+};
+
+template <int Dim, class Space>
+FacetSplit<Dim> split_on(const Vec<Dim> (&corners)[Dim], const Vec<Dim>& p, const Vec<Dim>& f) {
+  FacetCorners<Dim> c;
+  for (int a = 0; a < Dim; ++a) c.at[a] = corners[a];
+  return testing::run_on<Space>(KOKKOS_LAMBDA() {
+    FacetSplit<Dim> out;
+    out.closest = closest_point_on_facet<Dim>(p, c.at);
+    for (int a = 0; a < Dim; ++a) out.share[a] = vertex_share<Dim>(out.closest, a, f);
+    return out;
+  });
+}
+
 }  // namespace
 
-TEST_CASE("the barycentric split of a facet contact force conserves force and moment", "[membrane]") {
+TEMPLATE_LIST_TEST_CASE("the barycentric split of a facet contact force conserves force and moment", "[membrane]",
+                        testing::EnabledSpaces) {
+  INFO("execution space " << testing::space_name<TestType>());
   std::mt19937_64 rng(3);
   std::uniform_real_distribution<double> u(-1.0, 1.0);
   for (int trial = 0; trial < 200; ++trial) {
     const Vec<3> corner[3] = {vec3(u(rng), u(rng), u(rng)), vec3(u(rng), u(rng), u(rng)), vec3(u(rng), u(rng), u(rng))};
     const Vec<3> p = vec3(2 * u(rng), 2 * u(rng), 2 * u(rng));
-    const FacetPoint<3> q = closest_point_on_facet<3>(p, corner);
     const Vec<3> f = vec3(u(rng), u(rng), u(rng));
+    const FacetSplit<3> split = split_on<3, TestType>(corner, p, f);
+    const FacetPoint<3>& q = split.closest;
     Vec<3> total = Vec<3>::zero(), moment = Vec<3>::zero();
     double weights = 0.0;
     for (int a = 0; a < 3; ++a) {
-      const Vec<3> share = vertex_share<3>(q, a, f);
-      total += share;
-      moment += cross(corner[a], share);
+      total += split.share[a];
+      moment += cross(corner[a], split.share[a]);
       weights += q.weight[a];
       CHECK(q.weight[a] >= -1e-15);  // the closest point lies on the triangle
     }
@@ -58,10 +85,11 @@ TEST_CASE("the barycentric split of a facet contact force conserves force and mo
   // A segment (2D).
   const Vec<2> a = {{0.1, 0.2}}, b = {{0.9, -0.4}};
   const Vec<2> ends[2] = {a, b};
-  const FacetPoint<2> q = closest_point_on_facet<2>(Vec<2>{{0.3, 0.5}}, ends);
   const Vec<2> f = {{0.7, -1.3}};
-  const Vec<2> total = vertex_share<2>(q, 0, f) + vertex_share<2>(q, 1, f);
-  const double moment = cross(a, vertex_share<2>(q, 0, f))[0] + cross(b, vertex_share<2>(q, 1, f))[0];
+  const FacetSplit<2> split = split_on<2, TestType>(ends, Vec<2>{{0.3, 0.5}}, f);
+  const FacetPoint<2>& q = split.closest;
+  const Vec<2> total = split.share[0] + split.share[1];
+  const double moment = cross(a, split.share[0])[0] + cross(b, split.share[1])[0];
   CHECK(total[0] == Approx(-f[0]).margin(1e-15));
   CHECK(total[1] == Approx(-f[1]).margin(1e-15));
   CHECK(moment == Approx(-cross(q.point, f)[0]).margin(1e-15));

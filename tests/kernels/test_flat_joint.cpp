@@ -5,55 +5,109 @@
 #include <vector>
 
 #include "kernels/flat_joint.hpp"
+#include "tests/spaces.hpp"
 
 using namespace fjdem;
 
 namespace {
 
-// Element arrays of one joint on the host.
+constexpr int kMaxElements = 32;
+constexpr int kMaxCracks = 64;
+
+// What one joint's elements hold, as the host sees it after each step.
 struct HostElements {
   struct Record {
     int element, type;
   };
-  mutable int state_[32];
-  mutable double gap_[32], normal_[32], shear_[32][2];
-  mutable std::vector<Record> cracks;
-  HostElements(int count, int initial_state, double initial_gap) {
-    for (int e = 0; e < 32; ++e) {
+  int state_[kMaxElements];
+  double gap_[kMaxElements], normal_[kMaxElements], shear_[kMaxElements][2];
+  std::vector<Record> cracks;
+  HostElements(int initial_state, double initial_gap) {
+    for (int e = 0; e < kMaxElements; ++e) {
       state_[e] = initial_state;
       gap_[e] = initial_gap;
       normal_[e] = shear_[e][0] = shear_[e][1] = 0.0;
     }
-    (void)count;
   }
-  int& state(int e) const { return state_[e]; }
-  double& gap(int e) const { return gap_[e]; }
-  double& normal(int e) const { return normal_[e]; }
-  double& shear(int e, int k) const { return shear_[e][k]; }
-  template <int Dim>
-  void on_crack(int e, int type, const Vec<Dim>&) const { cracks.push_back({e, type}); }
+  int state(int e) const { return state_[e]; }
+  double gap(int e) const { return gap_[e]; }
+  double normal(int e) const { return normal_[e]; }
+  double shear(int e, int k) const { return shear_[e][k]; }
 };
 
-template <int Dim>
-struct HostElementsDim : HostElements {
-  using HostElements::HostElements;
-  void on_crack(int e, int type, const Vec<Dim>& p) const { HostElements::on_crack<Dim>(e, type, p); }
+// The same arrays in the memory of the space the joint law runs on, as flat_joint_step wants them.
+template <int Dim, class Memory>
+struct SpaceElements {
+  Kokkos::View<int[kMaxElements], Memory> states{"state"};
+  Kokkos::View<double[kMaxElements], Memory> gaps{"gap"}, normals{"normal"};
+  Kokkos::View<double[kMaxElements][2], Memory> shears{"shear"};
+  Kokkos::View<int, Memory> crack_count{"crack_count"};
+  Kokkos::View<int[kMaxCracks][2], Memory> crack_records{"cracks"};  // element, type
+  KOKKOS_INLINE_FUNCTION int& state(int e) const { return states(e); }
+  KOKKOS_INLINE_FUNCTION double& gap(int e) const { return gaps(e); }
+  KOKKOS_INLINE_FUNCTION double& normal(int e) const { return normals(e); }
+  KOKKOS_INLINE_FUNCTION double& shear(int e, int k) const { return shears(e, k); }
+  KOKKOS_INLINE_FUNCTION void on_crack(int e, int type, const Vec<Dim>&) const {
+    const int slot = Kokkos::atomic_fetch_add(&crack_count(), 1);
+    if (slot >= kMaxCracks) return;  // the host sees count > capacity
+    crack_records(slot, 0) = e;
+    crack_records(slot, 1) = type;
+  }
+
+  void push(const HostElements& host) const {
+    auto s = Kokkos::create_mirror_view(states);
+    auto g = Kokkos::create_mirror_view(gaps);
+    for (int e = 0; e < kMaxElements; ++e) {
+      s(e) = host.state_[e];
+      g(e) = host.gap_[e];
+    }
+    Kokkos::deep_copy(states, s);
+    Kokkos::deep_copy(gaps, g);
+  }
+  void pull(HostElements& host) const {
+    auto s = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), states);
+    auto g = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), gaps);
+    auto n = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), normals);
+    auto f = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), shears);
+    for (int e = 0; e < kMaxElements; ++e) {
+      host.state_[e] = s(e);
+      host.gap_[e] = g(e);
+      host.normal_[e] = n(e);
+      host.shear_[e][0] = f(e, 0);
+      host.shear_[e][1] = f(e, 1);
+    }
+    int count = 0;
+    Kokkos::deep_copy(count, crack_count);
+    REQUIRE(count <= kMaxCracks);
+    auto c = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), crack_records);
+    for (int k = static_cast<int>(host.cracks.size()); k < count; ++k) host.cracks.push_back({c(k, 0), c(k, 1)});
+  }
 };
 
-// Two particles of radius R, a at the origin, b on +x, moved by prescribed velocities.
+// What one evaluation of the law returns to the host.
 template <int Dim>
+struct LawResult {
+  JointStep<Dim> step;
+  Vec<Dim> t1;
+};
+
+// Two particles of radius R, a at the origin, b on +x, moved by prescribed velocities. The joint
+// law runs on Space; `elem` is the host's copy of the element arrays after each evaluation.
+template <int Dim, class Space>
 struct Pair {
   FlatJointLaw law;
   double r = 1e-3, dt = 1e-7;
   Vec<Dim> xa = Vec<Dim>::zero(), xb = Vec<Dim>::zero(), va = Vec<Dim>::zero(), vb = Vec<Dim>::zero();
   Spin<Dim> wa = Spin<Dim>::zero(), wb = Spin<Dim>::zero();
   Vec<Dim> t1 = Vec<Dim>::zero();
-  HostElementsDim<Dim> elem;
+  HostElements elem;
+  SpaceElements<Dim, typename Space::memory_space> on_space;
   JointStep<Dim> last;
 
-  Pair(int state, double gap) : elem(0, state, gap) {
+  Pair(int state, double gap) : elem(state, gap) {
     law.tan_friction_angle = std::tan(20.0 * kPi / 180.0);
     xb[0] = 2 * r;
+    on_space.push(elem);
   }
   int elements() const { return law.element_count(Dim); }
   double rbar() const { return law.radius_multiplier * r; }
@@ -61,10 +115,28 @@ struct Pair {
   double ks() const { return kn() / law.stiffness_ratio; }
   double area() const { return interface_area<Dim>(rbar()); }
 
+  // The law at the current positions and velocities, on Space.
+  void evaluate() {
+    REQUIRE(elements() <= kMaxElements);
+    const FlatJointLaw fj = law;
+    const double radius = r, step_dt = dt;
+    const Vec<Dim> pa = xa, pb = xb, ua = va, ub = vb, t = t1;
+    const Spin<Dim> sa = wa, sb = wb;
+    const auto elements_on_space = on_space;
+    const LawResult<Dim> result = testing::run_on<Space>(KOKKOS_LAMBDA() {
+      LawResult<Dim> out;
+      out.t1 = t;
+      const auto g = pair_geometry<Dim>(pa, ua, sa, radius, pb, ub, sb, radius);
+      out.step = flat_joint_step<Dim>(fj, pa, sa, radius, pb, sb, radius, g, step_dt, out.t1, elements_on_space);
+      return out;
+    });
+    last = result.step;
+    t1 = result.t1;
+    on_space.pull(elem);
+  }
   // One step with the current velocities, then positions advance.
   void step() {
-    const auto g = pair_geometry<Dim>(xa, va, wa, r, xb, vb, wb, r);
-    last = flat_joint_step<Dim>(law, xa, wa, r, xb, wb, r, g, dt, t1, elem);
+    evaluate();
     xa += dt * va;
     xb += dt * vb;
   }
@@ -124,9 +196,9 @@ Vec<Dim> along(int k, double value) {
   return v;
 }
 
-template <int Dim>
+template <int Dim, class Space>
 void normal_and_shear_stiffness() {
-  Pair<Dim> pair(kBonded, 0.0);
+  Pair<Dim, Space> pair(kBonded, 0.0);
   const double d = 1e-8;  // far below the strength
   pair.move(along<Dim>(0, d), Spin<Dim>::zero(), 10);
   // Tension: Fn = kn A d, and the force on b pulls it back (-x).
@@ -138,9 +210,9 @@ void normal_and_shear_stiffness() {
   CHECK(pair.last.force_on_b[1] == Approx(-pair.ks() * pair.area() * d).epsilon(1e-5));
 }
 
-template <int Dim>
+template <int Dim, class Space>
 void bending_stiffness() {
-  Pair<Dim> pair(kBonded, 0.0);
+  Pair<Dim, Space> pair(kBonded, 0.0);
   const double theta = 1e-6;
   pair.bend(theta, 10);  // about z: bends the joint in the x-y plane
   // M = kn sum Ae re^2 theta, resisting the bend; the joint frame's t1 lies along y (2D:
@@ -174,8 +246,9 @@ void element_layout_tiles_the_interface(int n_fine, int rings, int sectors) {
 }
 
 // Twist (3D): bend-only by default (no resistance), ks sum Ae |re|^2 when twist is on.
+template <class Space>
 void twisting_stiffness(bool twist) {
-  Pair<3> pair(kBonded, 0.0);
+  Pair<3, Space> pair(kBonded, 0.0);
   pair.law.twist = twist;
   const double theta = 1e-6;
   pair.move(Vec<3>::zero(), Spin<3>{{theta, 0, 0}}, 10);  // about the normal x
@@ -185,9 +258,9 @@ void twisting_stiffness(bool twist) {
 }
 
 // Pure pull: every element breaks in tension at once, when its force reaches sigma_t Ae.
-template <int Dim>
+template <int Dim, class Space>
 void tension_failure() {
-  Pair<Dim> pair(kBonded, 0.0);
+  Pair<Dim, Space> pair(kBonded, 0.0);
   const double at_strength = pair.law.tensile_strength / pair.kn();  // opening at sigma = sigma_t
   pair.move(along<Dim>(0, 0.999 * at_strength), Spin<Dim>::zero(), 100);
   REQUIRE(pair.elem.cracks.empty());
@@ -202,9 +275,9 @@ void tension_failure() {
 
 // Under a normal pre-stress sigma (compression), shear failure at (c + |sigma| tan phi_b) Ae;
 // afterwards the elements slide at mu |Fn|.
-template <int Dim>
+template <int Dim, class Space>
 void shear_failure_then_friction() {
-  Pair<Dim> pair(kBonded, 0.0);
+  Pair<Dim, Space> pair(kBonded, 0.0);
   const double sigma = 5e6;  // compression, Pa
   pair.move(along<Dim>(0, -sigma / pair.kn()), Spin<Dim>::zero(), 10);
   const double strength = pair.law.cohesion + sigma * pair.law.tan_friction_angle;
@@ -237,9 +310,9 @@ void shear_failure_then_friction() {
 }
 
 // Bending cracks the outermost elements first (they carry the largest opening).
-template <int Dim>
+template <int Dim, class Space>
 void progressive_bending_failure() {
-  Pair<Dim> pair(kBonded, 0.0);
+  Pair<Dim, Space> pair(kBonded, 0.0);
   int first_element = -1;
   for (int s = 0; s < 10000 && pair.elem.cracks.empty(); ++s) pair.bend(1e-5, 1);
   REQUIRE_FALSE(pair.elem.cracks.empty());
@@ -265,10 +338,10 @@ void progressive_bending_failure() {
 }
 
 // A gapped (unbonded) joint carries nothing until its gap g0 closes, then kn A (d - g0).
-template <int Dim>
+template <int Dim, class Space>
 void gapped_joint_closes() {
   const double g0 = 2e-6;
-  Pair<Dim> pair(kUnbonded, g0);
+  Pair<Dim, Space> pair(kUnbonded, g0);
   pair.move(along<Dim>(0, -0.9 * g0), Spin<Dim>::zero(), 10);
   CHECK(pair.total_normal() == 0.0);
   CHECK(norm(pair.last.force_on_b) == 0.0);
@@ -281,12 +354,12 @@ void gapped_joint_closes() {
 
 // A loaded joint turned rigidly (both particles with the same spin, centres on the circle)
 // keeps every element force; the force vector turns with the pair.
-template <int Dim>
+template <int Dim, class Space>
 void rigid_rotation_invariance() {
-  Pair<Dim> pair(kBonded, 0.0);
+  Pair<Dim, Space> pair(kBonded, 0.0);
   pair.move(along<Dim>(0, -1e-8) + along<Dim>(1, 5e-9), Spin<Dim>::zero(), 10);
   pair.bend(2e-7, 10);
-  HostElementsDim<Dim> loaded = pair.elem;
+  const HostElements loaded = pair.elem;
   const Vec<Dim> force_before = pair.last.force_on_b;
   // Rotate by 90 degrees about z through a's centre in 2000 exact steps (positions from the
   // exact rotation; velocities are the rigid-body field).
@@ -299,9 +372,7 @@ void rigid_rotation_invariance() {
     pair.wa = pair.wb = w;
     pair.va = Vec<Dim>::zero();
     pair.vb = cross(w, pair.xb - pair.xa);
-    const auto g = pair_geometry<Dim>(pair.xa, pair.va, pair.wa, pair.r, pair.xb, pair.vb, pair.wb, pair.r);
-    pair.last = flat_joint_step<Dim>(pair.law, pair.xa, pair.wa, pair.r, pair.xb, pair.wb, pair.r, g, pair.dt,
-                                     pair.t1, pair.elem);
+    pair.evaluate();
     const double angle = omega * pair.dt * s;
     Vec<Dim> xb = Vec<Dim>::zero();
     xb[0] = std::cos(angle) * xb0[0] - std::sin(angle) * xb0[1];
@@ -325,36 +396,63 @@ void rigid_rotation_invariance() {
 
 }  // namespace
 
-TEST_CASE("a 2D flat joint has normal stiffness kn A and shear stiffness ks A", "[flat-joint][2d]") {
-  normal_and_shear_stiffness<2>();
+// The single-joint tests run the law on every execution space of the build (tests/spaces.hpp).
+TEMPLATE_LIST_TEST_CASE("a 2D flat joint has normal stiffness kn A and shear stiffness ks A", "[flat-joint][2d]",
+                        testing::EnabledSpaces) {
+  normal_and_shear_stiffness<2, TestType>();
 }
-TEST_CASE("a 3D flat joint has normal stiffness kn A and shear stiffness ks A", "[flat-joint][3d]") {
-  normal_and_shear_stiffness<3>();
+TEMPLATE_LIST_TEST_CASE("a 3D flat joint has normal stiffness kn A and shear stiffness ks A", "[flat-joint][3d]",
+                        testing::EnabledSpaces) {
+  normal_and_shear_stiffness<3, TestType>();
 }
-TEST_CASE("a 2D flat joint resists bending with kn sum Ae re^2", "[flat-joint][2d]") { bending_stiffness<2>(); }
-TEST_CASE("a 3D flat joint resists bending with kn sum Ae re^2", "[flat-joint][3d]") { bending_stiffness<3>(); }
+TEMPLATE_LIST_TEST_CASE("a 2D flat joint resists bending with kn sum Ae re^2", "[flat-joint][2d]", testing::EnabledSpaces) {
+  bending_stiffness<2, TestType>();
+}
+TEMPLATE_LIST_TEST_CASE("a 3D flat joint resists bending with kn sum Ae re^2", "[flat-joint][3d]", testing::EnabledSpaces) {
+  bending_stiffness<3, TestType>();
+}
 TEST_CASE("flat-joint elements tile the segment and the disk", "[flat-joint]") {
   element_layout_tiles_the_interface<2>(64, 1, 1);
   element_layout_tiles_the_interface<3>(1, 16, 64);
 }
 
-TEST_CASE("a 3D flat joint does not resist twist by default (PFC bend-only)", "[flat-joint][3d]") { twisting_stiffness(false); }
-TEST_CASE("a 3D flat joint with twist on resists it with ks sum Ae |re|^2", "[flat-joint][3d]") { twisting_stiffness(true); }
-TEST_CASE("2D: every element breaks in tension at exactly sigma_t Ae under pure pull", "[flat-joint][2d]") { tension_failure<2>(); }
-TEST_CASE("3D: every element breaks in tension at exactly sigma_t Ae under pure pull", "[flat-joint][3d]") { tension_failure<3>(); }
-TEST_CASE("2D: shear failure at (c - sigma tan phi_b) Ae under pre-stress, then sliding at mu Fn", "[flat-joint][2d]") {
-  shear_failure_then_friction<2>();
+TEMPLATE_LIST_TEST_CASE("a 3D flat joint does not resist twist by default (PFC bend-only)", "[flat-joint][3d]", testing::EnabledSpaces) {
+  twisting_stiffness<TestType>(false);
 }
-TEST_CASE("3D: shear failure at (c - sigma tan phi_b) Ae under pre-stress, then sliding at mu Fn", "[flat-joint][3d]") {
-  shear_failure_then_friction<3>();
+TEMPLATE_LIST_TEST_CASE("a 3D flat joint with twist on resists it with ks sum Ae |re|^2", "[flat-joint][3d]", testing::EnabledSpaces) {
+  twisting_stiffness<TestType>(true);
 }
-TEST_CASE("2D: bending breaks the outermost element first", "[flat-joint][2d]") { progressive_bending_failure<2>(); }
-TEST_CASE("3D: bending breaks an outer-ring element first", "[flat-joint][3d]") { progressive_bending_failure<3>(); }
-TEST_CASE("2D: a gapped joint carries nothing until its gap closes", "[flat-joint][2d]") { gapped_joint_closes<2>(); }
-TEST_CASE("3D: a gapped joint carries nothing until its gap closes", "[flat-joint][3d]") { gapped_joint_closes<3>(); }
-TEST_CASE("2D: a rigid rotation of a loaded joint leaves every element force unchanged", "[flat-joint][2d]") {
-  rigid_rotation_invariance<2>();
+TEMPLATE_LIST_TEST_CASE("2D: every element breaks in tension at exactly sigma_t Ae under pure pull", "[flat-joint][2d]", testing::EnabledSpaces) {
+  tension_failure<2, TestType>();
 }
-TEST_CASE("3D: a rigid rotation of a loaded joint leaves every element force unchanged", "[flat-joint][3d]") {
-  rigid_rotation_invariance<3>();
+TEMPLATE_LIST_TEST_CASE("3D: every element breaks in tension at exactly sigma_t Ae under pure pull", "[flat-joint][3d]", testing::EnabledSpaces) {
+  tension_failure<3, TestType>();
+}
+TEMPLATE_LIST_TEST_CASE("2D: shear failure at (c - sigma tan phi_b) Ae under pre-stress, then sliding at mu Fn", "[flat-joint][2d]",
+                        testing::EnabledSpaces) {
+  shear_failure_then_friction<2, TestType>();
+}
+TEMPLATE_LIST_TEST_CASE("3D: shear failure at (c - sigma tan phi_b) Ae under pre-stress, then sliding at mu Fn", "[flat-joint][3d]",
+                        testing::EnabledSpaces) {
+  shear_failure_then_friction<3, TestType>();
+}
+TEMPLATE_LIST_TEST_CASE("2D: bending breaks the outermost element first", "[flat-joint][2d]", testing::EnabledSpaces) {
+  progressive_bending_failure<2, TestType>();
+}
+TEMPLATE_LIST_TEST_CASE("3D: bending breaks an outer-ring element first", "[flat-joint][3d]", testing::EnabledSpaces) {
+  progressive_bending_failure<3, TestType>();
+}
+TEMPLATE_LIST_TEST_CASE("2D: a gapped joint carries nothing until its gap closes", "[flat-joint][2d]", testing::EnabledSpaces) {
+  gapped_joint_closes<2, TestType>();
+}
+TEMPLATE_LIST_TEST_CASE("3D: a gapped joint carries nothing until its gap closes", "[flat-joint][3d]", testing::EnabledSpaces) {
+  gapped_joint_closes<3, TestType>();
+}
+TEMPLATE_LIST_TEST_CASE("2D: a rigid rotation of a loaded joint leaves every element force unchanged", "[flat-joint][2d]",
+                        testing::EnabledSpaces) {
+  rigid_rotation_invariance<2, TestType>();
+}
+TEMPLATE_LIST_TEST_CASE("3D: a rigid rotation of a loaded joint leaves every element force unchanged", "[flat-joint][3d]",
+                        testing::EnabledSpaces) {
+  rigid_rotation_invariance<3, TestType>();
 }

@@ -3,6 +3,7 @@
 #include <cmath>
 
 #include "core/simulation.hpp"
+#include "tests/spaces.hpp"
 #include "tests/support.hpp"
 
 using namespace fjdem;
@@ -55,21 +56,41 @@ TEST_CASE("two spheres colliding head-on separate after pi sqrt(m*/k) with resti
   head_on_collision<3>();
 }
 
-TEST_CASE("Coulomb limit: the shear force of a sliding contact is mu times the normal force", "[contact]") {
+namespace {
+
+struct SlidingContact {
+  Vec<3> shear_force;
+  ContactForce<3> force;
+};
+
+// `steps` evaluations of the linear law at a fixed gap and sliding velocity, on Space.
+template <class Space>
+SlidingContact slide(const ContactLaw& law, double gap, int steps, const Vec<3>& start) {
+  const double kn = 1e6, dt = 1e-6;
+  return testing::run_on<Space>(KOKKOS_LAMBDA() {
+    const Vec<3> n{{0, 0, 1}}, du{{1.0, 0.5, 0}};
+    SlidingContact out{start, ContactForce<3>{}};
+    for (int s = 0; s < steps; ++s) out.force = linear_contact_law<3>(n, gap, du, kn, 1.0, law, dt, out.shear_force);
+    return out;
+  });
+}
+
+}  // namespace
+
+TEMPLATE_LIST_TEST_CASE("Coulomb limit: the shear force of a sliding contact is mu times the normal force", "[contact]",
+                        testing::EnabledSpaces) {
+  INFO("execution space " << testing::space_name<TestType>());
   ContactLaw law;
   law.friction = 0.3;
-  const double kn = 1e6, gap = -1e-6, dt = 1e-6;
-  Vec<3> n{{0, 0, 1}}, du{{1.0, 0.5, 0}};
-  Vec<3> fs = Vec<3>::zero();
-  ContactForce<3> f{};
-  for (int s = 0; s < 1000; ++s) f = linear_contact_law<3>(n, gap, du, kn, 1.0, law, dt, fs);
-  const double normal = kn * 1e-6;
-  CHECK(norm(fs) == Approx(0.3 * normal).epsilon(1e-12));
+  const Vec<3> du{{1.0, 0.5, 0}};
+  SlidingContact c = slide<TestType>(law, -1e-6, 1000, Vec<3>::zero());
+  const double normal = 1e6 * 1e-6;
+  CHECK(norm(c.shear_force) == Approx(0.3 * normal).epsilon(1e-12));
   // The shear force opposes the sliding direction.
-  CHECK(dot(fs, du) < 0);
-  CHECK(f.dissipated > 0);
+  CHECK(dot(c.shear_force, du) < 0);
+  CHECK(c.force.dissipated > 0);
   // Separated surfaces: no force, history cleared.
-  f = linear_contact_law<3>(n, 1e-9, du, kn, 1.0, law, dt, fs);
-  CHECK(norm(f.on_b) == 0.0);
-  CHECK(norm(fs) == 0.0);
+  c = slide<TestType>(law, 1e-9, 1, c.shear_force);
+  CHECK(norm(c.force.on_b) == 0.0);
+  CHECK(norm(c.shear_force) == 0.0);
 }
