@@ -1,6 +1,6 @@
 // The time loop (core/simulation.hpp): construction, the step, force evaluation and its device
-// tallies, time-step updates. Queries and checks: core/simulation_queries.cpp; checkpoints:
-// core/simulation_state.cpp.
+// tallies, time-step updates. The step report and the fault checks: core/simulation_checks.cpp;
+// queries: core/simulation_queries.cpp; checkpoints: core/simulation_state.cpp.
 #include "core/simulation.hpp"
 
 #include <algorithm>
@@ -118,6 +118,7 @@ JointCounts Simulation<Dim>::install_flat_joints(const JointInstallation& how) {
 
 template <int Dim>
 std::vector<Crack> Simulation<Dim>::drain_cracks() {
+  settle_checks();
   std::vector<Crack> out;
   if (!config_.flat_joints) return out;
   int count = 0;
@@ -275,6 +276,7 @@ void Simulation<Dim>::tally_step(double dt) {
 
 template <int Dim>
 void Simulation<Dim>::sync_energy() const {
+  settle_checks();
   if (energy_on_host_) return;
   using T = StepTallies;
   auto host = Kokkos::create_mirror_view(tallies_.energy);
@@ -288,58 +290,69 @@ void Simulation<Dim>::sync_energy() const {
 
 template <int Dim>
 void Simulation<Dim>::sync_loads() const {
+  settle_checks();
   if (loads_on_host_) return;
+  auto sums = Kokkos::create_mirror_view(tallies_.wall_sums);
+  if (wall_slots() > 0) copy_to_host(sums, tallies_.wall_sums);
+  loads_from(sums.data());
+}
+
+// The wall sums (slot * WallColumn::kCount + column) as the walls' and the membrane's loads.
+template <int Dim>
+void Simulation<Dim>::loads_from(const double* sums) const {
   using Col = WallColumn<Dim>;
   wall_loads_.assign(walls_.count, WallLoad<Dim>{});
-  const int slots = wall_slots();
-  if (slots > 0) {
-    auto sums = Kokkos::create_mirror_view(tallies_.wall_sums);
-    copy_to_host(sums, tallies_.wall_sums);
-    for (int w = 0; w < slots; ++w) {
-      const double* row = &sums(w * Col::kCount);
-      auto& load = w < walls_.count ? wall_loads_[w] : membrane_load_;
-      for (int k = 0; k < Dim; ++k) load.force[k] = row[Col::kForce + k];
-      load.normal_force = row[Col::kNormalForce];
-      load.stiffness = row[Col::kStiffness];
-      load.elastic = row[Col::kElastic];
-      load.power = row[Col::kPower];
-    }
+  for (int w = 0; w < wall_slots(); ++w) {
+    const double* row = &sums[w * Col::kCount];
+    auto& load = w < walls_.count ? wall_loads_[w] : membrane_load_;
+    for (int k = 0; k < Dim; ++k) load.force[k] = row[Col::kForce + k];
+    load.normal_force = row[Col::kNormalForce];
+    load.stiffness = row[Col::kStiffness];
+    load.elastic = row[Col::kElastic];
+    load.power = row[Col::kPower];
   }
   loads_on_host_ = true;
 }
 
+// The first half kick and the drift, then the step's one copy to the host: the excursion, the
+// loads of the last evaluation and the fault check of the step before (read_report).
 template <int Dim>
-void Simulation<Dim>::step() {
-  const double dt = dt_;
+void Simulation<Dim>::begin_step() {
+  const double dt = step_dt_ = dt_;
   half_kick(particles_, dt, config_.local_damping, true, tallies_.kick_work[0]);
-
-  bool gravity_on = false;
-  for (int k = 0; k < Dim; ++k) gravity_on |= config_.gravity[k] != 0.0;
-  if (gravity_on) {
+  const bool gravity = gravity_on();
+  if (gravity) {
     auto v = particles_.v; auto mass = particles_.mass;
     Vec<Dim> g;
     for (int k = 0; k < Dim; ++k) g[k] = config_.gravity[k];
-    double power = 0.0;
-    reduce_to_host("gravity_power", particles_.count, KOKKOS_LAMBDA(int i, double& s) {
+    Kokkos::parallel_reduce("gravity_power", particles_.count, KOKKOS_LAMBDA(int i, double& s) {
       for (int k = 0; k < Dim; ++k) s += mass(i) * g[k] * v(i, k);
-    }, power);
-    energy_.gravity_work += power * dt;  // x advanced by v dt exactly
+    }, sums_.gravity_power);
   }
+  neighbors_.max_excursion(particles_, sums_.excursion);
+  assemble_report(gravity);
+  read_report();
+  if (gravity) energy_.gravity_work += report_host_.gravity_power * dt;  // x advanced by v dt exactly
+  loads_from(report_host_.wall_sums);
+}
 
+template <int Dim>
+void Simulation<Dim>::finish_step() {
+  const double dt = step_dt_;
   for (int w = 0; w < walls_.count; ++w) {
     auto& wall = walls_.wall[w];
     wall.point += dt * wall.velocity;
     wall.radius += dt * wall.radial_velocity;
   }
 
-  bool rebuilt = false;
-  try {
-    rebuilt = neighbors_.update_if_needed(particles_, contacts_);
-  } catch (const RuntimeError&) {
-    check_state();  // names the particle, where the search can only say that one is lost
-    throw;
-  }
+  const bool rebuilt = neighbors_.needs_build(particles_, report_host_.excursion);
   if (rebuilt) {
+    try {
+      neighbors_.build(particles_, contacts_);
+    } catch (const RuntimeError&) {
+      check_state();  // names the particle, where the search can only say that one is lost
+      throw;
+    }
     after_rebuild();
     update_time_step();
   }
@@ -357,17 +370,15 @@ void Simulation<Dim>::step() {
   tally_step(dt);
   ++step_;
   time_ += dt;
-  if (config_.fault_check_interval > 0 && step_ % config_.fault_check_interval == 0) {
-    check_state();
-    check_energy_balance();
-  }
+  if (config_.fault_check_interval > 0 && step_ % config_.fault_check_interval == 0)
+    launch_checks(config_.energy_error_limit > 0.0);
 }
 
 template <int Dim>
 void Simulation<Dim>::run(long steps) {
   for (long s = 0; s < steps; ++s) step();
+  settle_checks();
 }
-
 
 template class Simulation<2>;
 template class Simulation<3>;

@@ -108,6 +108,26 @@ struct StepTallies {
   Kokkos::View<double*> wall_sums, previous_wall_sums;
 };
 
+// What the host reads of a step, in one copy after its drift (Simulation::begin_step): the
+// excursion that decides a neighbour rebuild, the wall sums of the last force evaluation (the
+// loads a servo steers by), gravity's power, and the findings of the fault check launched at the
+// end of the step before (Simulation::launch_checks).
+template <int Dim>
+struct StepReport {
+  double excursion;      // m, largest particle excursion since the neighbour build
+  double gravity_power;  // W, at the drift's velocities (0 without gravity)
+  double wall_sums[kMaxWalls * WallColumn<Dim>::kCount];
+  // The fault check:
+  long fault;              // first failing quantity * particles + particle (Min's identity: none)
+  double fault_state[12];  // that particle's x, v, omega and force, 3 slots each
+  double kinetic;          // J
+  double fastest_speed2;   // (m/s)^2 of the fastest particle, its index and position
+  int fastest;
+  double fastest_x[3];
+  double elastic;          // J, stored in the contacts (the walls' is in wall_sums)
+  double energy[StepTallies::kCount];
+};
+
 struct JointCounts {
   int joints = 0;            // contacts carrying a flat joint
   int bonded_joints = 0;     // joints with at least one bonded element
@@ -119,8 +139,20 @@ class Simulation {
  public:
   Simulation(Particles<Dim> particles, WallSet<Dim> walls, const SimulationConfig& config);
 
-  void step();
+  // One step is begin_step() then finish_step(). Between the two, the particles have drifted and
+  // the host holds the loads of the last force evaluation (wall_loads(), read with the step's
+  // one copy to the host), so a servo may set wall velocities there without a read-back of its own.
+  void step() {
+    begin_step();
+    finish_step();
+  }
+  void begin_step();
+  void finish_step();
   void run(long steps);
+  // Reads and judges the fault check launched at the end of the last step if the next step has
+  // not read it yet (it throws a RuntimeError on a fault): before anything is saved or written
+  // from the state. Queries of energies and loads do it themselves.
+  void settle_checks() const;
 
   Particles<Dim>& particles() { return particles_; }
   const Particles<Dim>& particles() const { return particles_; }
@@ -183,9 +215,13 @@ class Simulation {
   void load_state(StateReader& r);
 
   // NaN/Inf in the particle state, escaped particles, kinetic-energy blow-up: throws a
-  // RuntimeError naming the particle, the step and the quantity. (Public only because nvcc does
-  // not allow device lambdas in private member functions.)
+  // RuntimeError naming the particle, the step and the quantity.
   void check_state() const;
+  // Launches those checks (and the energy balance's sums, with `energy_balance`) into the step
+  // report on the device; the next read of the report judges them. (Public only because nvcc
+  // does not allow device lambdas in private member functions, as below.)
+  void launch_checks(bool energy_balance) const;
+  void assemble_report(bool gravity) const;
   // The energy tallies and wall sums onto the device / the host (public only for nvcc, as above).
   void tally_forces(int slots);
   void tally_step(double dt);
@@ -197,8 +233,13 @@ class Simulation {
   int wall_slots() const { return walls_.count + (membrane_ ? 1 : 0); }
   void evaluate_forces(double dt);
   void after_rebuild();
-  // The residual check of energy_error_limit; only at the end of a step, where the balance closes.
-  void check_energy_balance() const;
+  bool gravity_on() const { return config_.gravity[0] != 0.0 || config_.gravity[1] != 0.0 || config_.gravity[2] != 0.0; }
+  // The step report onto the host (one copy); judges a pending fault check.
+  void read_report() const;
+  // Throws on what the report's fault check found; the energy balance (energy_error_limit) only
+  // at the end of a step, where the balance closes.
+  void judge_checks(const StepReport<Dim>& r, bool kinetic, bool energy_balance) const;
+  void loads_from(const double* sums) const;
 
   Particles<Dim> particles_;
   WallSet<Dim> walls_;
@@ -209,6 +250,18 @@ class Simulation {
   WallPartials wall_partials_;
   std::shared_ptr<MembraneHook<Dim>> membrane_;  // null unless attach_membrane
   StepTallies tallies_;
+  // The step report (see StepReport) and where the checks' reductions land before it.
+  Kokkos::View<StepReport<Dim>> report_{"step_report"};
+  mutable StepReport<Dim> report_host_{};
+  struct CheckSums {
+    Kokkos::View<double> excursion{"excursion"}, gravity_power{"gravity_power"}, kinetic{"check_kinetic"},
+        elastic{"check_elastic"};
+    Kokkos::View<long> fault{"check_fault"};
+    Kokkos::View<Kokkos::MaxLoc<double, int>::value_type> fastest{"check_fastest"};
+  } sums_;
+  // A fault check launched and not read yet, and what it covers.
+  mutable bool check_pending_ = false, check_kinetic_ = false, check_balance_ = false;
+  double step_dt_ = 0;  // the dt of the step begun (a rebuild may change dt_ within it)
   // Host copies of tallies_ (valid while the flags say so); energy_ also holds the host-only
   // fields initial and gravity_work.
   mutable std::vector<WallLoad<Dim>> wall_loads_;

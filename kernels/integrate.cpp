@@ -60,16 +60,33 @@ void half_kick(const Particles<Dim>& p, double dt, double alpha, bool drift, con
   }, damping_work);
 }
 
+namespace {
+
 template <int Dim>
-double kinetic_energy(const Particles<Dim>& p) {
-  auto v = p.v; auto omega = p.omega; auto mass = p.mass; auto inertia = p.inertia;
-  double e = 0.0;
-  reduce_to_host("kinetic_energy", p.count, KOKKOS_LAMBDA(int i, double& sum) {
+struct KineticEnergy {
+  typename Particles<Dim>::Vectors v;
+  typename Particles<Dim>::Spins omega;
+  Kokkos::View<double*> mass, inertia;
+  explicit KineticEnergy(const Particles<Dim>& p) : v(p.v), omega(p.omega), mass(p.mass), inertia(p.inertia) {}
+  KOKKOS_INLINE_FUNCTION void operator()(int i, double& e) const {
     double v2 = 0.0, w2 = 0.0;
     for (int k = 0; k < Dim; ++k) v2 += v(i, k) * v(i, k);
     for (int k = 0; k < kSpinDim<Dim>; ++k) w2 += omega(i, k) * omega(i, k);
-    sum += 0.5 * mass(i) * v2 + 0.5 * inertia(i) * w2;
-  }, e);
+    e += 0.5 * mass(i) * v2 + 0.5 * inertia(i) * w2;
+  }
+};
+
+}  // namespace
+
+template <int Dim>
+void kinetic_energy(const Particles<Dim>& p, const Kokkos::View<double>& sum) {
+  Kokkos::parallel_reduce("kinetic_energy", p.count, KineticEnergy<Dim>(p), sum);
+}
+
+template <int Dim>
+double kinetic_energy(const Particles<Dim>& p) {
+  double e = 0.0;
+  reduce_to_host("kinetic_energy", p.count, KineticEnergy<Dim>(p), e);
   return e;
 }
 
@@ -77,6 +94,8 @@ template void gather_contact_forces<2>(const Particles<2>&, const ContactStore<2
 template void gather_contact_forces<3>(const Particles<3>&, const ContactStore<3>&, const Vec<3>&);
 template void half_kick<2>(const Particles<2>&, double, double, bool, const Kokkos::View<double>&);
 template void half_kick<3>(const Particles<3>&, double, double, bool, const Kokkos::View<double>&);
+template void kinetic_energy<2>(const Particles<2>&, const Kokkos::View<double>&);
+template void kinetic_energy<3>(const Particles<3>&, const Kokkos::View<double>&);
 template double kinetic_energy<2>(const Particles<2>&);
 template double kinetic_energy<3>(const Particles<3>&);
 

@@ -27,6 +27,11 @@ void half_kick(const Particles<Dim>& p, double dt, double alpha, bool drift, con
 extern template void half_kick<2>(const Particles<2>&, double, double, bool, const Kokkos::View<double>&);
 extern template void half_kick<3>(const Particles<3>&, double, double, bool, const Kokkos::View<double>&);
 
+// Translational plus rotational kinetic energy, J: into `sum` on the device, or read back.
+template <int Dim>
+void kinetic_energy(const Particles<Dim>& p, const Kokkos::View<double>& sum);
+extern template void kinetic_energy<2>(const Particles<2>&, const Kokkos::View<double>&);
+extern template void kinetic_energy<3>(const Particles<3>&, const Kokkos::View<double>&);
 template <int Dim>
 double kinetic_energy(const Particles<Dim>& p);
 extern template double kinetic_energy<2>(const Particles<2>&);

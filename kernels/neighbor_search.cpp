@@ -84,29 +84,22 @@ void NeighborSearch<Dim>::restore(const typename Particles<Dim>::Vectors& x0, co
 }
 
 template <int Dim>
-bool NeighborSearch<Dim>::update_if_needed(const Particles<Dim>& p, ContactStore<Dim>& contacts) {
-  if (x_at_build_.extent(0) != static_cast<size_t>(p.count) || max_excursion(p) > 0.5 * skin_) {
-    build(p, contacts);
-    return true;
+void NeighborSearch<Dim>::max_excursion(const Particles<Dim>& p, const Kokkos::View<double>& worst) const {
+  if (x_at_build_.extent(0) != static_cast<size_t>(p.count)) {  // needs_build says so; no old positions
+    Kokkos::deep_copy(worst, 0.0);
+    return;
   }
-  return false;
-}
-
-template <int Dim>
-double NeighborSearch<Dim>::max_excursion(const Particles<Dim>& p) const {
   auto x = p.x;
   auto radius = p.radius;
   auto x0 = x_at_build_;
   auto r0 = r_at_build_;
-  double worst = 0.0;
-  reduce_to_host("max_excursion", p.count, KOKKOS_LAMBDA(int i, double& m) {
+  Kokkos::parallel_reduce("max_excursion", p.count, KOKKOS_LAMBDA(int i, double& m) {
     double d2 = 0.0;
     for (int k = 0; k < Dim; ++k) d2 += (x(i, k) - x0(i, k)) * (x(i, k) - x0(i, k));
     const double e = compat::sqrt(d2) + compat::max(0.0, radius(i) - r0(i));
     // A NaN position must force a rebuild, where it is reported.
     if (!(e <= m)) m = compat::isfinite(e) ? e : 1e300;
-  }, Kokkos::Max<double>(worst));
-  return worst;
+  }, Kokkos::Max<double, Kokkos::View<double>::memory_space>(worst));
 }
 
 template <int Dim>

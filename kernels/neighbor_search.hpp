@@ -45,12 +45,15 @@ class NeighborSearch {
   const Kokkos::View<double*>& radii_at_build() const { return r_at_build_; }
   void restore(const typename Particles<Dim>::Vectors& x0, const Kokkos::View<double*>& r0, int rebuilds);
 
-  // Rebuilds the list when needed; returns true when it did (history was then remapped through
-  // contacts.previous_index by the caller's models).
-  bool update_if_needed(const Particles<Dim>& p, ContactStore<Dim>& contacts);
-
-  // Largest displacement plus radius growth of any particle since the last build.
-  double max_excursion(const Particles<Dim>& p) const;
+  // Largest displacement plus radius growth of any particle since the last build, into `worst`
+  // on the device: the time loop reads it with the rest of its step report.
+  void max_excursion(const Particles<Dim>& p, const Kokkos::View<double>& worst) const;
+  // Whether the list must be rebuilt after that excursion: more than half the skin, or a new
+  // particle count. After a build, history is remapped through contacts.previous_index by the
+  // caller's models.
+  bool needs_build(const Particles<Dim>& p, double excursion) const {
+    return x_at_build_.extent(0) != static_cast<size_t>(p.count) || excursion > 0.5 * skin_;
+  }
 
   void build(const Particles<Dim>& p, ContactStore<Dim>& contacts);
 

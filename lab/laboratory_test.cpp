@@ -258,7 +258,10 @@ template <int Dim>
 void LaboratoryTest<Dim>::after_step(long stage_step) {
   progress_.update(stage_step, sim_.time());
   const int every = scene_.output.frame_interval;
-  if (every > 0 && sim_.step_count() % every == 0) recorder_.write_frame();
+  if (every > 0 && sim_.step_count() % every == 0) {
+    sim_.settle_checks();  // no frame of a state that failed its check
+    recorder_.write_frame();
+  }
 }
 
 template <int Dim>
@@ -290,11 +293,12 @@ void LaboratoryTest<Dim>::confine() {
   for (long s = stage_steps_ + 1; s <= ld.max_confinement_steps; ++s) {
     stage_steps_ = s - 1;
     between_steps();
+    sim_.begin_step();  // the servo steers by the loads this read back
     if (surface_ && surface_->holds_lateral())
       surface_->servo_platens(sim_, target, ld.servo_gain, max_wall_speed());
     else
       servo_walls(sim_.walls(), sim_.wall_loads(), target, ld.servo_gain, sim_.dt(), max_wall_speed(), true);
-    sim_.step();
+    sim_.finish_step();
     after_step(s);
     if (s % scene_.output.sample_interval != 0) continue;
     const auto m = sample();
@@ -343,15 +347,15 @@ void LaboratoryTest<Dim>::load() {
   progress_.begin("loading", loading_.max_steps);
   const TransferCounts transfers_before = transfer_counts();
   const long steps_before = sim_.step_count();
-  // Lateral walls hold sigma3 by a host servo on their forces: one copy of the wall sums per step.
-  // Without them (the membrane holds the lateral surface) the step reads nothing back for it.
+  // Lateral walls hold sigma3 by a host servo on their forces, which the step's report brings.
   const bool lateral_walls = sim_.walls().count > kFirstLateralWall;
   for (long s = stage_steps_ + 1;; ++s) {
     stage_steps_ = s - 1;
     between_steps();
+    sim_.begin_step();
     if (lateral_walls)
       servo_walls(sim_.walls(), sim_.wall_loads(), sigma3(), ld.servo_gain, sim_.dt(), max_wall_speed(), false);
-    sim_.step();
+    sim_.finish_step();
     after_step(s);
     if (surface_) surface_->after_loading_step(s, particles_, sim_, recorder_.out());
     if (s % scene_.output.sample_interval != 0) continue;

@@ -7,7 +7,7 @@
 #include <string>
 #include <tuple>
 
-#include "fjdem_test_spaces.hpp"
+#include <fjdem_test_spaces.hpp>  // EnabledSpaces, written by CMakeLists.txt
 
 namespace fjdem::testing {
 

@@ -29,7 +29,6 @@ struct HostElements {
       normal_[e] = shear_[e][0] = shear_[e][1] = 0.0;
     }
   }
-  int state(int e) const { return state_[e]; }
   double gap(int e) const { return gap_[e]; }
   double normal(int e) const { return normal_[e]; }
   double shear(int e, int k) const { return shear_[e][k]; }

@@ -11,6 +11,18 @@ using namespace fjdem;
 
 namespace {
 
+// The time loop's rebuild decision: the excursion read back, then a build when it needs one.
+template <int Dim>
+bool update_if_needed(NeighborSearch<Dim>& search, const Particles<Dim>& p, ContactStore<Dim>& contacts) {
+  Kokkos::View<double> worst("worst");
+  search.max_excursion(p, worst);
+  double excursion = 0.0;
+  Kokkos::deep_copy(excursion, worst);
+  if (!search.needs_build(p, excursion)) return false;
+  search.build(p, contacts);
+  return true;
+}
+
 template <int Dim>
 Particles<Dim> random_particles(int n, double box, double r_min, double r_max, unsigned seed) {
   Particles<Dim> p(n);
@@ -83,7 +95,7 @@ void check_against_brute_force() {
 
   // Small moves (< skin/2 in total): no rebuild, and every pair within `range` is still listed.
   move_randomly(p, 0.4 * skin, 12);
-  REQUIRE_FALSE(search.update_if_needed(p, contacts));
+  REQUIRE_FALSE(update_if_needed(search, p, contacts));
   const auto within_range = brute_force_pairs(p, range);
   const auto still = listed_pairs(contacts);
   const std::set<std::pair<int, int>> still_set(still.begin(), still.end());
@@ -92,7 +104,7 @@ void check_against_brute_force() {
   // A large move forces a rebuild that again equals brute force, and matches old pairs.
   const auto before = listed_pairs(contacts);
   move_randomly(p, 2.0 * skin, 13);
-  REQUIRE(search.update_if_needed(p, contacts));
+  REQUIRE(update_if_needed(search, p, contacts));
   const auto rebuilt = listed_pairs(contacts);
   REQUIRE(std::set<std::pair<int, int>>(rebuilt.begin(), rebuilt.end()) == brute_force_pairs(p, range + skin));
   auto previous = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), contacts.previous_index);
