@@ -216,7 +216,7 @@ void Simulation<Dim>::evaluate_forces(double dt) {
   tally_forces(slots);
   loads_on_host_ = false;
   energy_on_host_ = false;
-  if (ae_ && config_.flat_joints) {  // the one read-back a step with acoustic emission adds
+  if (ae_) {  // the one copy a step with acoustic emission adds (AE needs flat joints)
     DissipationSums lost;
     copy_to_host(lost, tallies_.joint_lost);
     cracks_since_ae_ |= lost.v[kCracksFormed] > 0.0;

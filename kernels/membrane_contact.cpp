@@ -6,6 +6,7 @@
 
 #include "core/errors.hpp"
 #include "core/transfer.hpp"
+#include "kernels/neighbor_search.hpp"
 #include "kernels/time_step.hpp"
 
 namespace fjdem {

@@ -11,10 +11,8 @@
 
 #include "core/compat.hpp"
 #include "core/contacts.hpp"
-#include "core/errors.hpp"
 #include "core/particles.hpp"
 #include "kernels/linear_contact.hpp"
-#include "kernels/neighbor_search.hpp"
 #include "kernels/walls.hpp"
 
 namespace fjdem {

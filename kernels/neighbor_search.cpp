@@ -1,5 +1,9 @@
 // Neighbour search kernels (kernels/neighbor_search.hpp), compiled once for Dim = 2 and 3.
 #include "kernels/neighbor_search.hpp"
+
+#include <string>
+
+#include "core/errors.hpp"
 #include "core/transfer.hpp"
 
 namespace fjdem {

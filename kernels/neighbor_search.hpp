@@ -4,12 +4,9 @@
 // The list is rebuilt only when some particle has moved (plus grown) more than half the skin.
 #pragma once
 #include <Kokkos_Core.hpp>
-#include <cmath>
-#include <string>
 
 #include "core/compat.hpp"
 #include "core/contacts.hpp"
-#include "core/errors.hpp"
 #include "core/particles.hpp"
 
 namespace fjdem {
