@@ -2,6 +2,7 @@
 #pragma once
 #include <Kokkos_Core.hpp>
 
+#include "core/transfer.hpp"
 #include "core/vec.hpp"
 
 namespace fjdem {
@@ -68,6 +69,17 @@ void assign_mass(const Particles<Dim>& p, double density) {
     mass(i) = density * particle_volume<Dim>(radius(i));
     inertia(i) = particle_inertia<Dim>(mass(i), radius(i));
   });
+}
+
+// The mean radius, summed on the host in index order: the same bits on every backend and thread
+// count, because settings derived from it (the default Verlet skin) decide whether a checkpoint
+// fits the run that restarts from it.
+template <int Dim>
+double mean_radius(const Particles<Dim>& p) {
+  const auto radius = mirror_on_host(p.radius);
+  double sum = 0.0;
+  for (int i = 0; i < p.count; ++i) sum += radius(i);
+  return sum / p.count;
 }
 
 }  // namespace fjdem

@@ -16,21 +16,13 @@
 namespace fjdem {
 
 template <int Dim>
-double mean_particle_radius(const Particles<Dim>& p) {
-  auto radius = p.radius;
-  double sum = 0.0;
-  reduce_to_host("mean_radius", p.count, KOKKOS_LAMBDA(int i, double& s) { s += radius(i); }, sum);
-  return sum / p.count;
-}
-
-template <int Dim>
 Simulation<Dim>::Simulation(Particles<Dim> particles, WallSet<Dim> walls, const SimulationConfig& config)
     : particles_(particles), walls_(walls), config_(config), neighbors_(0.0, 0.0) {
   const int n = particles_.count;
   if (n < 1) throw InputError("a simulation needs at least one particle");
   if (walls_.count > kMaxWalls) throw InputError("at most " + std::to_string(kMaxWalls) + " walls");
   double skin = config_.skin;
-  if (skin <= 0.0) skin = 0.2 * mean_particle_radius(particles_);
+  if (skin <= 0.0) skin = 0.2 * mean_radius(particles_);
   neighbors_ = NeighborSearch<Dim>(skin, config_.range);
   wall_shear_ = Kokkos::View<double***>("wall_shear", n, kMaxWalls, Dim);
   wall_partials_.value = Kokkos::View<double***>("wall_partial", n, kMaxWalls, WallColumn<Dim>::kCount);

@@ -74,13 +74,12 @@ template <int Dim>
 void MembraneCoupling<Dim>::attach(const Particles<Dim>& p, double skin) {
   skin_ = skin;
   auto radius = p.radius;
-  double largest = 0.0, sum = 0.0;
+  double largest = 0.0;
   reduce_to_host("membrane_largest_radius", p.count, KOKKOS_LAMBDA(int i, double& m) {
     if (radius(i) > m) m = radius(i);
   }, Kokkos::Max<double>(largest));
-  reduce_to_host("membrane_mean_radius", p.count, KOKKOS_LAMBDA(int i, double& s) { s += radius(i); }, sum);
   largest_radius_ = largest;
-  mean_radius_ = sum / p.count;
+  mean_radius_ = mean_radius(p);
   x_at_coupling_ = membrane_.x();
   upload();
   rebuild(p);

@@ -275,6 +275,24 @@ TEST_CASE("with the membrane and the virtual DIC on, a run killed with SIGKILL a
   }
 }
 
+TEST_CASE("a checkpoint written with one OpenMP thread restarts with two", "[checkpoint]") {
+  // The default skin comes from the mean radius, summed in index order on every thread count; a
+  // reduction's rounding would make the checkpoint's skin differ in its last bits and the restart
+  // refuse it. (On a Serial build the thread count changes nothing, and the test passes there too.)
+  const fs::path specimen = packed_specimen("threads_specimen.h5");
+  const fs::path out = fjdem::testing::scratch("threads.h5"), checkpoint = fjdem::testing::scratch("threads.ckpt.h5");
+  const std::string args = loading(specimen) + " --set checkpoint.interval_steps=400";
+  const std::string run = std::string(FJDEM_BINARY) + " run " + kScene + " " + args;
+  const auto first = run_command("OMP_NUM_THREADS=1 " + run + " --output " + out.string());
+  INFO(first.output);
+  REQUIRE(first.code == 0);
+  REQUIRE(fs::exists(checkpoint));
+  const auto again = run_command("OMP_NUM_THREADS=2 " + run + " --restart " + checkpoint.string());
+  INFO(again.output);
+  CHECK(again.code == 0);
+  CHECK_THAT(again.output, Catch::Contains("restarted from step"));
+}
+
 TEST_CASE("damaged checkpoints are refused with exit 2; a NaN planted in one is reported with particle and step",
           "[checkpoint][faults]") {
   const fs::path specimen = packed_specimen("damaged_specimen.h5");
