@@ -270,13 +270,9 @@ template <int Dim>
 void Simulation<Dim>::sync_energy() const {
   settle_checks();
   if (energy_on_host_) return;
-  using T = StepTallies;
   auto host = Kokkos::create_mirror_view(tallies_.energy);
   copy_to_host(host, tallies_.energy);
-  energy_.damping = host(T::kDamping);
-  energy_.slip_and_viscous = host(T::kSlipAndViscous);
-  energy_.bond_breakage = host(T::kBondBreakage);
-  energy_.wall_work = host(T::kWallWork);
+  StepTallies::into_balance(host.data(), energy_);
   energy_on_host_ = true;
 }
 

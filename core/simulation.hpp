@@ -106,6 +106,13 @@ struct StepTallies {
   // Wall sums (slot * WallColumn::kCount + column) of the last force evaluation and of the one
   // before it: the trapezoid of the wall work needs both.
   Kokkos::View<double*> wall_sums, previous_wall_sums;
+  // Host values of `energy` (in its order) into the balance's fields.
+  static void into_balance(const double* tallies, EnergyBalance& e) {
+    e.damping = tallies[kDamping];
+    e.slip_and_viscous = tallies[kSlipAndViscous];
+    e.bond_breakage = tallies[kBondBreakage];
+    e.wall_work = tallies[kWallWork];
+  }
 };
 
 // What the host reads of a step, in one copy after its drift (Simulation::begin_step): the
@@ -233,7 +240,11 @@ class Simulation {
   int wall_slots() const { return walls_.count + (membrane_ ? 1 : 0); }
   void evaluate_forces(double dt);
   void after_rebuild();
-  bool gravity_on() const { return config_.gravity[0] != 0.0 || config_.gravity[1] != 0.0 || config_.gravity[2] != 0.0; }
+  bool gravity_on() const {
+    bool on = false;
+    for (int k = 0; k < Dim; ++k) on |= config_.gravity[k] != 0.0;
+    return on;
+  }
   // The step report onto the host (one copy); judges a pending fault check.
   void read_report() const;
   // Throws on what the report's fault check found; the energy balance (energy_error_limit) only

@@ -125,14 +125,15 @@ void Simulation<Dim>::launch_checks(bool energy_balance) const {
         r.fault_state[9 + k] = k < Dim ? force(i, k) : 0.0;
       }
     }
-    if (kinetic || energy_balance) r.kinetic = kinetic_sum();
+    if (kinetic || energy_balance) {
+      r.kinetic = kinetic_sum();
+      for (int k = 0; k < StepTallies::kCount; ++k) r.energy[k] = energy(k);
+    }
     if (kinetic) {
       r.fastest_speed2 = fastest().val;
       r.fastest = fastest().loc;
       for (int k = 0; k < Dim; ++k) r.fastest_x[k] = x(r.fastest, k);
     }
-    if (kinetic || energy_balance)
-      for (int k = 0; k < StepTallies::kCount; ++k) r.energy[k] = energy(k);
     if (energy_balance) {
       r.elastic = elastic();
       for (int j = 0; j < kMaxWalls * WallColumn<Dim>::kCount; ++j) r.wall_sums[j] = wall_sums(j);
@@ -184,13 +185,9 @@ void Simulation<Dim>::judge_checks(const StepReport<Dim>& r, bool kinetic, bool 
   if (!energy_balance) return;
   // The balance at the end of the step the check was launched in, from the report alone (its wall
   // sums were copied with the check: the next step's copy holds the same).
-  using T = StepTallies;
   using Col = WallColumn<Dim>;
   EnergyBalance e = energy_;
-  e.damping = r.energy[T::kDamping];
-  e.slip_and_viscous = r.energy[T::kSlipAndViscous];
-  e.bond_breakage = r.energy[T::kBondBreakage];
-  e.wall_work = r.energy[T::kWallWork];
+  StepTallies::into_balance(r.energy, e);
   e.kinetic = r.kinetic;
   e.elastic = r.elastic;
   for (int w = 0; w < wall_slots(); ++w) e.elastic += r.wall_sums[w * Col::kCount + Col::kElastic];

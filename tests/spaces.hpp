@@ -4,18 +4,11 @@
 // run a whole Simulation use the build's default space, which is the GPU in a CUDA build.
 #pragma once
 #include <Kokkos_Core.hpp>
-#include <string>
 #include <tuple>
 
 #include <fjdem_test_spaces.hpp>  // EnabledSpaces, written by CMakeLists.txt
 
 namespace fjdem::testing {
-
-// The space's name for a test's INFO line (Catch2 numbers the template instances).
-template <class Space>
-std::string space_name() {
-  return Space::name();
-}
 
 template <class F, class Result, class Memory>
 struct RunOnce {

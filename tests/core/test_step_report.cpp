@@ -3,13 +3,15 @@
 // judged from it at the next step, or before anything is read from the state that failed.
 #include <catch2/catch.hpp>
 
-#include <cmath>
+#include <array>
 #include <limits>
 #include <string>
+#include <vector>
 
 #include "core/errors.hpp"
 #include "core/simulation.hpp"
 #include "core/transfer.hpp"
+#include "tests/support.hpp"
 
 using namespace fjdem;
 
@@ -20,17 +22,9 @@ constexpr double kRadius = 1e-3;
 
 // Bonded disks in a row along x, squeezed between two platens, every check on.
 Simulation<2> bonded_row_on_a_wall() {
-  Particles<2> p(kParticles);
-  auto x = Kokkos::create_mirror_view(p.x);
-  auto r = Kokkos::create_mirror_view(p.radius);
-  Kokkos::deep_copy(x, 0.0);
-  for (int i = 0; i < kParticles; ++i) {
-    x(i, 0) = 2 * kRadius * i;
-    r(i) = kRadius;
-  }
-  Kokkos::deep_copy(p.x, x);
-  Kokkos::deep_copy(p.radius, r);
-  assign_mass(p, 2500.0);
+  std::vector<std::array<double, 3>> x, v(kParticles, {0, 0, 0});
+  for (int i = 0; i < kParticles; ++i) x.push_back({2 * kRadius * i, 0, 0});
+  auto p = testing::make_particles<2>(x, v, kRadius);
   WallSet<2> walls;
   walls.count = 2;  // platens below and above, closing in: they keep a load
   for (int w = 0; w < 2; ++w) {

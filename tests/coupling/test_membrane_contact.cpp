@@ -57,7 +57,7 @@ FacetSplit<Dim> split_on(const Vec<Dim> (&corners)[Dim], const Vec<Dim>& p, cons
 
 TEMPLATE_LIST_TEST_CASE("the barycentric split of a facet contact force conserves force and moment", "[membrane]",
                         testing::EnabledSpaces) {
-  INFO("execution space " << testing::space_name<TestType>());
+  INFO("execution space " << TestType::name());
   std::mt19937_64 rng(3);
   std::uniform_real_distribution<double> u(-1.0, 1.0);
   for (int trial = 0; trial < 200; ++trial) {

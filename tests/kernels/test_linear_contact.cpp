@@ -79,7 +79,7 @@ SlidingContact slide(const ContactLaw& law, double gap, int steps, const Vec<3>&
 
 TEMPLATE_LIST_TEST_CASE("Coulomb limit: the shear force of a sliding contact is mu times the normal force", "[contact]",
                         testing::EnabledSpaces) {
-  INFO("execution space " << testing::space_name<TestType>());
+  INFO("execution space " << TestType::name());
   ContactLaw law;
   law.friction = 0.3;
   const Vec<3> du{{1.0, 0.5, 0}};
