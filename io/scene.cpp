@@ -528,4 +528,20 @@ std::vector<std::pair<std::string, std::string>> resolved_parameters(const Scene
   return out;
 }
 
+std::vector<SceneKeyInfo> scene_keys() {
+  struct TypeName {
+    const char* operator()(double*) const { return "number"; }
+    const char* operator()(int*) const { return "integer"; }
+    const char* operator()(std::uint64_t*) const { return "integer"; }
+    const char* operator()(bool*) const { return "boolean"; }
+    const char* operator()(std::string*) const { return "string"; }
+    const char* operator()(std::array<double, 3>*) const { return "array"; }
+  };
+  std::vector<SceneKeyInfo> out;
+  for (const Key& key : kKeys)
+    out.push_back({key.name, std::visit(TypeName{}, field_of(key)), key.range.lo, key.range.hi, key.range.lo_open,
+                   key.range.hi_open, key.unit, key.choices, key.non_empty});
+  return out;
+}
+
 }  // namespace fjdem

@@ -180,6 +180,18 @@ Scene parse_scene(const std::string& text, const std::string& source_name,
                   const std::vector<std::string>& overrides = {});
 Scene load_scene(const std::string& path, const std::vector<std::string>& overrides = {});
 
+// One key of the scene's key table, for tools and tests that walk every key.
+struct SceneKeyInfo {
+  std::string name;     // "section.key"
+  std::string type;     // number | integer | boolean | string | array
+  double lo, hi;        // allowed interval of a number key (-inf, inf when any)
+  bool lo_open, hi_open;
+  std::string unit;     // of a number key, or ""
+  std::string choices;  // of a string key: "a|b|c", or "" for any string
+  bool non_empty;       // a string key that must not be empty
+};
+std::vector<SceneKeyInfo> scene_keys();
+
 // Every key as "section.key = value" lines (resolved parameters, for the output file).
 std::vector<std::pair<std::string, std::string>> resolved_parameters(const Scene& scene);
 
