@@ -1,6 +1,7 @@
 // The fjdem command line: parses, builds a run from the scene and runs it. No physics here.
 #include <CLI/CLI.hpp>
 #include <Kokkos_Core.hpp>
+#include <cctype>
 #include <cstdio>
 #include <cstdlib>
 #include <iostream>
@@ -13,16 +14,51 @@
 #include "io/export.hpp"
 #include "lab/laboratory.hpp"
 #include "lab/packing.hpp"
+#include "lab/scene_check.hpp"
 #include "io/scene.hpp"
 
 namespace {
 
 void print_check(const fjdem::Scene& scene) {
+  fjdem::check_scene(scene);
   const auto radii = fjdem::draw_radii(scene);
   std::printf("scene %s is valid\n", scene.source_name.c_str());
   std::printf("  dimension %d, specimen %s, %zu particles, loading %s\n", scene.dimension,
               scene.specimen.shape.c_str(), radii.size(), scene.loading.mode.c_str());
   for (const auto& [key, value] : fjdem::resolved_parameters(scene)) std::printf("  %s = %s\n", key.c_str(), value.c_str());
+}
+
+std::string names_of(const std::vector<std::string>& names) {
+  std::string out;
+  for (const auto& n : names) out += (out.empty() ? "" : ", ") + n;
+  return out;
+}
+
+// A parse error as one line that names the word at fault and what is allowed there, not CLI11's
+// generic text: an unknown command, an unknown option of the command, or what CLI11 says.
+std::string command_line_error(CLI::App& app, const CLI::ParseError& e, int argc, char** argv) {
+  std::vector<std::string> commands;
+  for (const CLI::App* c : app.get_subcommands([](const CLI::App*) { return true; })) commands.push_back(c->get_name());
+  int first = 1;
+  while (first < argc && argv[first][0] == '-') ++first;  // --version, --help come before a command
+  if (first >= argc) return "no command; allowed: " + names_of(commands) + " (fjdem --help)";
+  const std::string word = argv[first];
+  CLI::App* command = nullptr;
+  for (CLI::App* c : app.get_subcommands([](CLI::App*) { return true; }))
+    if (c->get_name() == word) command = c;
+  if (!command) return "unknown command \"" + word + "\"; allowed: " + names_of(commands);
+  std::vector<std::string> options;
+  for (const CLI::Option* o : command->get_options())
+    if (!o->get_lnames().empty()) options.push_back("--" + o->get_lnames().front());
+  for (int k = first + 1; k < argc; ++k) {
+    std::string arg = argv[k];
+    const bool negative_number = arg.size() > 1 && (std::isdigit(static_cast<unsigned char>(arg[1])) || arg[1] == '.');
+    if (arg.size() < 2 || arg[0] != '-' || negative_number) continue;
+    arg = arg.substr(0, arg.find('='));
+    if (!command->get_option_no_throw(arg))
+      return "fjdem " + word + ": unknown option " + arg + "; allowed: " + names_of(options);
+  }
+  return "fjdem " + word + ": " + e.what() + " (fjdem " + word + " --help)";
 }
 
 }  // namespace
@@ -62,10 +98,8 @@ int main(int argc, char** argv) {
   int ae_window = 0;
   auto* ae = app.add_subcommand("ae", "acoustic-emission statistics of a run (b-values, R-values, stages), CSV beside it");
   ae->add_option("file", ae_file, "output HDF5 file of a run made with acoustic_emission.enabled")->required();
-  ae->add_option("--bin", ae_bin, "magnitude bin (default: the run's acoustic_emission.magnitude_bin)")
-      ->check(CLI::PositiveNumber);
-  ae->add_option("--window", ae_window, "events per sliding b-value window (default: the run's acoustic_emission.window_events)")
-      ->check(CLI::PositiveNumber);
+  ae->add_option("--bin", ae_bin, "magnitude bin (default: the run's acoustic_emission.magnitude_bin)");
+  ae->add_option("--window", ae_window, "events per sliding b-value window (default: the run's acoustic_emission.window_events)");
   std::string run_file;
   auto* export_csv = app.add_subcommand("export", "write every table of a run as RUN_<table>.csv beside it");
   export_csv->add_option("file", run_file, "output HDF5 file of a run")->required();
@@ -83,12 +117,17 @@ int main(int argc, char** argv) {
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
-    const int code = app.exit(e);
-    return code == 0 ? 0 : 2;
+    if (e.get_exit_code() == 0) return app.exit(e);  // --help, --version
+    std::fprintf(stderr, "fjdem: error: %s\n", command_line_error(app, e, argc, argv).c_str());
+    return 2;
   }
 
   try {
     if (ae->parsed()) {
+      if (ae->count("--bin") && !(ae_bin > 0))
+        throw fjdem::InputError("fjdem ae: --bin " + (std::ostringstream() << ae_bin).str() + ": must be a magnitude bin > 0");
+      if (ae->count("--window") && ae_window < 1)
+        throw fjdem::InputError("fjdem ae: --window " + std::to_string(ae_window) + ": must be an event count >= 1");
       std::cout << fjdem::ae_report(ae_file, ae_bin, ae_window) << std::flush;
       return 0;
     }
@@ -106,12 +145,15 @@ int main(int argc, char** argv) {
       const auto result = fjdem::calibrate(spec, calibration);
       return result.converged || check_targets ? 0 : 1;
     }
-    std::vector<std::string> fragment_then_set;
+    std::vector<std::string> fragment_then_set, sources;
     for (const auto& f : set_files)
-      for (const auto& o : fjdem::fragment_overrides(f)) fragment_then_set.push_back(o);
+      for (const auto& o : fjdem::fragment_overrides(f)) {
+        fragment_then_set.push_back(o);
+        sources.push_back("--set-file " + f);
+      }
     fragment_then_set.insert(fragment_then_set.end(), overrides.begin(), overrides.end());
-    overrides = fragment_then_set;
-    const fjdem::Scene scene = fjdem::load_scene(scene_path, overrides);
+    sources.resize(fragment_then_set.size(), "--set");
+    const fjdem::Scene scene = fjdem::load_scene(scene_path, fragment_then_set, sources);
     if (check->parsed()) {
       print_check(scene);
       return 0;

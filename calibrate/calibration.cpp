@@ -18,6 +18,7 @@
 #include "core/errors.hpp"
 #include "io/output.hpp"
 #include "io/scene.hpp"
+#include "lab/scene_check.hpp"
 
 namespace fjdem {
 
@@ -44,9 +45,11 @@ class Calibration {
     dimension_ = base.dimension;
     setup_.element_bonding = base.flat_joint.bonding == "element";
     check_parameters(base);
+    // Every input is checked before the first file or folder is made.
+    const std::vector<Job> packs = plan_specimens(base);
     if (options_.check_only) return check_only(base);
     fs::create_directories(runs_dir_);
-    prepare_specimens(base);
+    prepare_specimens(packs);
     setup_.tests = tests_for(spec_.targets);
     const int cores = std::max(1u, std::thread::hardware_concurrency());
     setup_.jobs = spec_.jobs > 0 ? spec_.jobs : std::min<int>(cores, static_cast<int>(setup_.tests.size()) * spec_.seeds);
@@ -154,7 +157,7 @@ class Calibration {
         std::vector<std::string> overrides = spec_.scene_overrides;
         overrides.push_back(p.key + "=" + real_text(v));
         try {
-          load_scene(setup_.scene_path, overrides);
+          check_scene(load_scene(setup_.scene_path, overrides));
         } catch (const InputError& e) {
           throw InputError(spec_.source_name + ": free " + p.key + " bound " + real_text(v) +
                            " is not a value the scene accepts: " + e.what());
@@ -162,8 +165,10 @@ class Calibration {
       }
   }
 
-  // Packs what is missing (once, both at the same time) and counts particles along the axis.
-  void prepare_specimens(const Scene& base) {
+  // Where the full and small specimens come from, checked: a given file must be a specimen, one
+  // to pack must come from a scene that passes its checks. Returns the packs to run; writes nothing.
+  std::vector<Job> plan_specimens(const Scene& base) {
+    check_scene(base);
     const fs::path folder = fs::path(spec_.source_name).parent_path();
     auto given = [&](const std::string& path) { return (folder / path).lexically_normal().string(); };
     std::vector<Job> packs;
@@ -182,9 +187,26 @@ class Calibration {
       packs.push_back(pack_job(setup_.small_specimen, {"specimen.width=" + real_text(spec_.small_width),
                                                        "specimen.height=" + real_text(spec_.small_height)}));
     }
-    for (const std::string& f : {setup_.full_specimen, setup_.small_specimen})
-      if (!f.empty() && !fs::exists(f) && std::none_of(packs.begin(), packs.end(), [&](const Job& j) { return j.args[3] == f; }))
+    for (const std::string& f : {setup_.full_specimen, setup_.small_specimen}) {
+      if (f.empty() || std::any_of(packs.begin(), packs.end(), [&](const Job& j) { return j.args[3] == f; })) continue;
+      if (!fs::exists(f))
         throw InputError(spec_.source_name + ": specimen file " + f + " does not exist (make one with fjdem pack)");
+      read_specimen(f, spec_.source_name + ": specimen file");
+    }
+    if (spec_.small_width > 0 && spec_.small_specimen.empty())
+      check_scene(load_scene(setup_.scene_path, small_overrides()));
+    return packs;
+  }
+
+  std::vector<std::string> small_overrides() const {
+    std::vector<std::string> overrides = spec_.scene_overrides;
+    overrides.push_back("specimen.width=" + real_text(spec_.small_width));
+    overrides.push_back("specimen.height=" + real_text(spec_.small_height));
+    return overrides;
+  }
+
+  // Packs what is missing (once, both at the same time) and counts particles along the axis.
+  void prepare_specimens(std::vector<Job> packs) {
     if (!packs.empty()) {
       std::printf("packing %zu specimen(s) once: %s\n", packs.size(), packs.size() == 2 ? "full and small" : packs[0].args[3].c_str());
       std::fflush(stdout);

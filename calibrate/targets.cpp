@@ -354,12 +354,7 @@ void start_from_fragment(CalibrationSpec& spec, const std::string& fragment) {
 }
 
 std::vector<std::string> fragment_overrides(const std::string& path) {
-  toml::table root;
-  try {
-    root = toml::parse_file(path);
-  } catch (const toml::parse_error& e) {
-    throw InputError(source_line(path, e.source()) + ": " + std::string(e.description()));
-  }
+  const toml::table root = parse_toml(read_text_file(path, "the fragment"), path);
   std::vector<std::string> out;
   auto add = [&](const std::string& key, const toml::node& value) {
     if (value.is_table()) throw InputError(path + ": " + key + ": a fragment holds tables of keys, one level deep");

@@ -22,7 +22,7 @@ Simulation<Dim>::Simulation(Particles<Dim> particles, WallSet<Dim> walls, const 
   if (n < 1) throw InputError("a simulation needs at least one particle");
   if (walls_.count > kMaxWalls) throw InputError("at most " + std::to_string(kMaxWalls) + " walls");
   double skin = config_.skin;
-  if (skin <= 0.0) skin = 0.2 * mean_radius(particles_);
+  if (skin <= 0.0) skin = kDefaultSkinRadii * mean_radius(particles_);
   neighbors_ = NeighborSearch<Dim>(skin, config_.range);
   wall_shear_ = Kokkos::View<double***>("wall_shear", n, kMaxWalls, Dim);
   wall_partials_.value = Kokkos::View<double***>("wall_partial", n, kMaxWalls, WallColumn<Dim>::kCount);
@@ -307,6 +307,7 @@ void Simulation<Dim>::loads_from(const double* sums) const {
 template <int Dim>
 void Simulation<Dim>::begin_step() {
   const double dt = step_dt_ = dt_;
+  in_step_ = true;
   half_kick(particles_, dt, config_.local_damping, true, tallies_.kick_work[0]);
   const bool gravity = gravity_on();
   if (gravity) {
@@ -358,6 +359,7 @@ void Simulation<Dim>::finish_step() {
   tally_step(dt);
   ++step_;
   time_ += dt;
+  in_step_ = false;
   if (config_.fault_check_interval > 0 && step_ % config_.fault_check_interval == 0)
     launch_checks(config_.energy_error_limit > 0.0);
 }

@@ -21,10 +21,12 @@ namespace fjdem {
 class StateWriter;  // core/state_archive.hpp
 class StateReader;
 
+constexpr double kDefaultSkinRadii = 0.2;  // the Verlet skin when none is given, in mean radii
+
 struct SimulationConfig {
   ContactLaw law;                 // unbonded contacts (particles and walls)
   double local_damping = 0.0;     // Cundall alpha
-  double skin = 0.0;              // m, Verlet skin; 0 = 0.2 x the mean radius
+  double skin = 0.0;              // m, Verlet skin; 0 = kDefaultSkinRadii x the mean radius
   double range = 0.0;             // m, largest gap at which contacts still act
   double safety = 0.8;            // dt = safety * critical
   double fixed_dt = 0.0;          // s, 0 = automatic
@@ -251,6 +253,7 @@ class Simulation {
   // at the end of a step, where the balance closes.
   void judge_checks(const StepReport<Dim>& r, bool kinetic, bool energy_balance) const;
   void loads_from(const double* sums) const;
+  std::string fault_steps() const;
 
   Particles<Dim> particles_;
   WallSet<Dim> walls_;
@@ -272,6 +275,11 @@ class Simulation {
   } sums_;
   // A fault check launched and not read yet, and what it covers.
   mutable bool check_pending_ = false, check_kinetic_ = false, check_balance_ = false;
+  // Where a fault it finds arose: within a step (a rebuild's check) or in the steps after the
+  // last check that found none, up to checked_step_.
+  bool in_step_ = false;
+  mutable bool checked_in_step_ = false;
+  mutable long checked_step_ = 0, clean_step_ = 0;
   double step_dt_ = 0;  // the dt of the step begun (a rebuild may change dt_ within it)
   // Host copies of tallies_ (valid while the flags say so); energy_ also holds the host-only
   // fields initial and gravity_work.

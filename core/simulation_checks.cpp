@@ -140,8 +140,29 @@ void Simulation<Dim>::launch_checks(bool energy_balance) const {
     }
   });
   check_pending_ = true;
+  checked_in_step_ = in_step_;
+  checked_step_ = in_step_ ? step_ + 1 : step_;
   check_kinetic_ = kinetic;
   check_balance_ = energy_balance;
+}
+
+// "at step 10 (t = 1e-05 s; it arose in steps 6 to 10, faults.check_interval = 5)": a check at
+// the end of a step covers the steps since the last one that found nothing; a rebuild's check
+// looks within a step.
+template <int Dim>
+std::string Simulation<Dim>::fault_steps() const {
+  std::ostringstream o;
+  o.precision(6);
+  if (checked_in_step_) {
+    o << "during step " << checked_step_ << " (after its drift, t = " << time_ + step_dt_ << " s)";
+    return o.str();
+  }
+  o << "at step " << checked_step_ << " (t = " << time_ << " s";
+  if (checked_step_ - clean_step_ > 1)
+    o << "; it arose in steps " << clean_step_ + 1 << " to " << checked_step_
+      << ", faults.check_interval = " << config_.fault_check_interval;
+  o << ")";
+  return o.str();
 }
 
 template <int Dim>
@@ -151,7 +172,7 @@ void Simulation<Dim>::judge_checks(const StepReport<Dim>& r, bool kinetic, bool 
     const int q = static_cast<int>(r.fault / n), i = static_cast<int>(r.fault % n);
     std::ostringstream msg;
     msg.precision(6);
-    msg << "particle " << i << " at step " << step_ << " (t = " << time_ << " s): ";
+    msg << "particle " << i << " " << fault_steps() << ": ";
     if (q == kFaultEscaped) {
       msg << "left the specimen's bounding region: x = " << components(&r.fault_state[0], Dim, "m") << ", outside ";
       for (int k = 0; k < Dim; ++k)
@@ -163,9 +184,10 @@ void Simulation<Dim>::judge_checks(const StepReport<Dim>& r, bool kinetic, bool 
           << ", omega = " << components(&r.fault_state[6], kSpinDim<Dim>, "rad/s")
           << ", force = " << components(&r.fault_state[9], Dim, "N");
     }
-    msg << "; the run is unstable (time step, loading speed or walls)";
+    msg << "; the run is unstable: lower time.safety (or time.dt) or loading.platen_speed";
     throw RuntimeError(msg.str());
   }
+  if (!checked_in_step_) clean_step_ = checked_step_;
   if (kinetic) {
     // In exact arithmetic kinetic <= initial + work in (elastic energy and losses are >= 0), so a
     // kinetic energy several times the energy put in was made by the integration: a blow-up.
@@ -178,7 +200,7 @@ void Simulation<Dim>::judge_checks(const StepReport<Dim>& r, bool kinetic, bool 
           << " J is above faults.kinetic_energy_factor = " << config_.kinetic_energy_factor
           << " times the energy put in (initial + work of walls and gravity, " << put_in << " J); fastest: particle "
           << r.fastest << " at " << std::sqrt(r.fastest_speed2) << " m/s, x = " << components(r.fastest_x, Dim, "m")
-          << "; the run is unstable (time step, loading speed or walls)";
+          << "; the run is unstable: lower time.safety (or time.dt) or loading.platen_speed";
       throw RuntimeError(msg.str());
     }
   }
@@ -201,7 +223,7 @@ void Simulation<Dim>::judge_checks(const StepReport<Dim>& r, bool kinetic, bool 
   msg << "energy-balance error at step " << step_ << " (t = " << time_ << " s): the residual (stored + losses - initial"
       << " - work in) is " << residual << " J, " << std::fabs(residual) / throughput << " times the energy put in or"
       << " stored (" << throughput << " J), above faults.energy_error_limit = " << config_.energy_error_limit
-      << "; the integration makes or loses energy: the run is unstable (time step, loading speed or walls)";
+      << "; the integration makes or loses energy: the run is unstable: lower time.safety (or time.dt) or loading.platen_speed";
   throw RuntimeError(msg.str());
 }
 
@@ -212,7 +234,8 @@ void Simulation<Dim>::judge_checks(const StepReport<Dim>& r, bool kinetic, bool 
   template void Simulation<Dim>::settle_checks() const;                                            \
   template void Simulation<Dim>::check_state() const;                                              \
   template void Simulation<Dim>::launch_checks(bool) const;                                        \
-  template void Simulation<Dim>::judge_checks(const StepReport<Dim>&, bool, bool) const;
+  template void Simulation<Dim>::judge_checks(const StepReport<Dim>&, bool, bool) const;          \
+  template std::string Simulation<Dim>::fault_steps() const;
 FJDEM_SIMULATION_CHECKS(2)
 FJDEM_SIMULATION_CHECKS(3)
 #undef FJDEM_SIMULATION_CHECKS

@@ -164,6 +164,7 @@ template <int Dim>
 void Simulation<Dim>::load_state(StateReader& r) {
   if (r.integer("dimension") != Dim) r.fail("written by a " + std::to_string(r.integer("dimension")) + "D run");
   step_ = r.integer("step");
+  clean_step_ = step_;  // a checkpoint is written from a checked state
   time_ = r.real("time");
   dt_ = r.real("dt");
   critical_dt_ = r.real("critical_dt");

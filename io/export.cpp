@@ -14,6 +14,7 @@
 
 #include "core/errors.hpp"
 #include "io/hdf5.hpp"
+#include "io/text.hpp"
 
 #include <fjdem_report_script.hpp>  // FJDEM_REPORT_SCRIPT, written by CMakeLists.txt
 
@@ -91,7 +92,7 @@ hid_t open_run(const std::string& path, bool& complete) {
 std::vector<Table> read_tables(const std::string& path) {
   H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
   std::error_code ec;
-  if (!fs::is_regular_file(path, ec)) throw error(path, "no such file");
+  if (const std::string problem = not_a_regular_file(path); !problem.empty()) throw error(path, problem);
   bool complete = true;
   Hid file(open_run(path, complete), H5Fclose);
   if (file.get() < 0) throw error(path, "not a readable HDF5 file");
@@ -182,7 +183,8 @@ std::string report_folder(const std::string& h5_path) { return beside(h5_path, "
 
 int run_report(const std::string& h5_path) {
   std::error_code ec;
-  if (!fs::is_regular_file(h5_path, ec)) throw InputError("\"" + h5_path + "\": no such file");
+  if (const std::string problem = not_a_regular_file(h5_path); !problem.empty())
+    throw InputError("\"" + h5_path + "\": " + problem);
   const char* python_env = std::getenv("FJDEM_PYTHON");
   const char* script_env = std::getenv("FJDEM_REPORT_SCRIPT");
   const std::string python = python_env != nullptr && *python_env ? python_env : "/usr/bin/python3";

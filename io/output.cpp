@@ -14,6 +14,7 @@
 #include "core/errors.hpp"
 #include "io/hdf5.hpp"
 #include "io/output_detail.hpp"
+#include "io/text.hpp"
 
 namespace fjdem {
 
@@ -139,8 +140,8 @@ OutputFile::OutputFile(const std::string& path, const std::map<std::string, std:
   m.append_sizes = sizes;
   const std::string key = "output file \"" + path + "\": ";
   std::error_code error;
-  if (!std::filesystem::is_regular_file(path, error))
-    throw InputError(key + "no such file: a restart goes on appending to the output its checkpoint was taken with");
+  if (const std::string problem = not_a_regular_file(path); !problem.empty())
+    throw InputError(key + problem + ": a restart goes on appending to the output its checkpoint was taken with");
   Hid access_list(H5Pcreate(H5P_FILE_ACCESS), H5Pclose);
   if (!access_list.valid() ||
       H5Pset_libver_bounds(access_list.get(), H5F_LIBVER_LATEST, H5F_LIBVER_LATEST) < 0) {

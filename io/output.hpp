@@ -124,6 +124,6 @@ class OutputFile {
 
 // Reads /specimen from a file written by OutputFile::write_specimen. Throws InputError when the
 // file or group is missing or malformed.
-SpecimenData read_specimen(const std::string& path);
+SpecimenData read_specimen(const std::string& path, const std::string& key = "specimen.load_from");
 
 }  // namespace fjdem

@@ -8,6 +8,7 @@
 #include "io/hdf5.hpp"
 #include "io/output.hpp"
 #include "io/output_detail.hpp"
+#include "io/text.hpp"
 
 namespace fjdem {
 
@@ -59,11 +60,12 @@ constexpr unsigned kSwmrReadAttempts = 20;
 
 // Reading side of /specimen; every failure is an InputError naming the file and what is wrong.
 struct SpecimenReader {
+  std::string key;  // what named the file: specimen.load_from, or the output of a restart
   std::string path;
   Hid file;
 
   InputError error(const std::string& what) const {
-    return InputError("specimen.load_from = \"" + path + "\": " + what);
+    return InputError(key + " = \"" + path + "\": " + what);
   }
 
   Hid open_attribute(hid_t group, const char* name, H5T_class_t expected) const {
@@ -151,11 +153,11 @@ struct SpecimenReader {
 
 }  // namespace
 
-SpecimenData read_specimen(const std::string& path) {
+SpecimenData read_specimen(const std::string& path, const std::string& key) {
   silence_hdf5_errors();
-  SpecimenReader reader{path, {}};
+  SpecimenReader reader{key, path, {}};
   std::error_code ec;
-  if (!std::filesystem::is_regular_file(path, ec)) throw reader.error("no such file");
+  if (const std::string problem = not_a_regular_file(path); !problem.empty()) throw reader.error(problem);
   // A file closed properly opens read-only; one that is being written, or was written by a
   // killed run after start(), still carries the SWMR-writer mark and opens only as SWMR reader.
   reader.file = Hid(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);

@@ -6,6 +6,7 @@
 
 #include "core/errors.hpp"
 #include "io/hdf5.hpp"
+#include "io/text.hpp"
 
 namespace fjdem {
 
@@ -16,7 +17,7 @@ namespace {
 hid_t open_for_reading(const std::string& path) {
   silence_hdf5_errors();
   std::error_code ec;
-  if (!std::filesystem::is_regular_file(path, ec)) throw InputError(path + ": no such file");
+  if (const std::string problem = not_a_regular_file(path); !problem.empty()) throw InputError(path + ": " + problem);
   hid_t file = H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
   if (file < 0) file = H5Fopen(path.c_str(), H5F_ACC_RDONLY | H5F_ACC_SWMR_READ, H5P_DEFAULT);
   if (file < 0) throw InputError(path + ": not a readable HDF5 file");

@@ -283,42 +283,28 @@ std::vector<std::string> keys_of(const std::string& section) {
 struct Reader {
   std::string source_name;
   toml::table root;
-  std::set<std::string> from_set;            // paths written or created by --set
-  std::map<std::string, std::string> given;  // key -> where it was given, for given keys
-  std::size_t gravity_length = 0;            // as given; 0 when not given
+  std::map<std::string, std::string> override_source;  // paths written or created by an override -> its source
+  std::size_t gravity_length = 0;                      // as given; 0 when not given
 
-  // A path is from --set when it, or a table above it that --set created, was written by --set.
-  bool set_by_override(const std::string& path) const {
-    for (auto dot = path.find('.'); dot != std::string::npos; dot = path.find('.', dot + 1))
-      if (from_set.count(path.substr(0, dot))) return true;
-    return from_set.count(path) > 0;
+  // The override that wrote a path, or a table above it that an override created; "" for none.
+  std::string override_of(const std::string& path) const {
+    for (auto dot = path.find('.'); dot != std::string::npos; dot = path.find('.', dot + 1)) {
+      auto it = override_source.find(path.substr(0, dot));
+      if (it != override_source.end()) return it->second;
+    }
+    auto it = override_source.find(path);
+    return it == override_source.end() ? std::string() : it->second;
   }
 
-  // "scene.toml:12" or "--set".
+  // "scene.toml:12", "--set" or "--series".
   std::string where(const std::string& path, const toml::node& node) const {
-    if (set_by_override(path)) return "--set";
-    return source_line(source_name, node);
+    const std::string source = override_of(path);
+    return source.empty() ? source_line(source_name, node) : source;
   }
 
   [[noreturn]] void fail(const std::string& path, const toml::node& node,
                          const std::string& message) const {
     throw InputError(value_message(where(path, node), path, node_text(node, ValueStyle::kToml), message));
-  }
-
-  // A failed cross-key check: names `key`, what is wrong, and the `other` key it conflicts with.
-  [[noreturn]] void fail_pair(Scene& scene, const std::string& key, const std::string& message,
-                              const std::string& other) const {
-    auto key_at = given.find(key);
-    auto other_at = given.find(other);
-    std::string where = source_name, value = value_text(key_named(key), scene) + " (default)";
-    if (key_at != given.end()) {
-      where = key_at->second;
-      value = node_text(*root.at_path(key).node(), ValueStyle::kToml);
-    }
-    std::string other_where = other_at == given.end() ? "default" : other_at->second;
-    throw InputError(value_message(where, key, value,
-                                   message + " (" + other + " = " + value_text(key_named(other), scene) +
-                                       ", " + other_where + ")"));
   }
 
   [[noreturn]] void reject(const Key& key, const toml::node& node) const {
@@ -400,18 +386,18 @@ struct Reader {
       const toml::node* node = root.at_path(key.name).node();
       if (!node) continue;
       std::visit([&](auto* target) { read(key, *node, *target); }, key.field(scene));
-      given[key.name] = where(key.name, *node);
+      scene.given[key.name] = {where(key.name, *node), node_text(*node, ValueStyle::kToml)};
     }
   }
 
   void check_consistency(Scene& scene) const {
     const SpecimenParams& sp = scene.specimen;
     if (scene.dimension == 2 && sp.shape != "rectangle")
-      fail_pair(scene, "specimen.shape", "must be rectangle in 2D", "dimension");
+      fail_key(scene, "specimen.shape", "must be rectangle in 2D", "dimension");
     if (scene.dimension == 3 && sp.shape == "rectangle")
-      fail_pair(scene, "specimen.shape", "must be one of cylinder|prism in 3D", "dimension");
+      fail_key(scene, "specimen.shape", "must be one of cylinder|prism in 3D", "dimension");
     if (gravity_length != 0 && gravity_length != static_cast<std::size_t>(scene.dimension))
-      fail_pair(scene, "time.gravity", "must have " + std::to_string(scene.dimension) +
+      fail_key(scene, "time.gravity", "must have " + std::to_string(scene.dimension) +
                                            " components, one per dimension", "dimension");
 
     const char* smallest = sp.width <= sp.height ? "specimen.width" : "specimen.height";
@@ -424,30 +410,37 @@ struct Reader {
     if (sp.mean_radius * kMinRadiiAcross > size * (1 + 1e-12)) {
       char limit[32];
       std::snprintf(limit, sizeof limit, "%g", size / kMinRadiiAcross);
-      fail_pair(scene, "specimen.mean_radius",
+      fail_key(scene, "specimen.mean_radius",
                 std::string("must be <= ") + limit +
                     " m so that the specimen is at least 10 radii across",
                 smallest);
     }
 
     if (scene.flat_joint.rings * scene.flat_joint.sectors > 32)
-      fail_pair(scene, "flat_joint.sectors", "rings x sectors must be at most 32 elements per joint",
+      fail_key(scene, "flat_joint.sectors", "rings x sectors must be at most 32 elements per joint",
                 "flat_joint.rings");
 
     if (scene.acoustic_emission.enabled && !scene.flat_joint.enabled)
-      fail_pair(scene, "acoustic_emission.enabled", "needs flat joints: acoustic-emission sources are joint cracks",
+      fail_key(scene, "acoustic_emission.enabled", "needs flat joints: acoustic-emission sources are joint cracks",
                 "flat_joint.enabled");
 
     if (scene.loading.lateral == "membrane" && !scene.membrane.enabled)
-      fail_pair(scene, "loading.lateral", "needs the membrane: set membrane.enabled = true", "membrane.enabled");
+      fail_key(scene, "loading.lateral", "needs the membrane: set membrane.enabled = true", "membrane.enabled");
     if (scene.membrane.enabled && scene.loading.lateral != "membrane")
-      fail_pair(scene, "membrane.enabled", "the membrane replaces the lateral walls: set loading.lateral = \"membrane\"",
+      fail_key(scene, "membrane.enabled", "the membrane replaces the lateral walls: set loading.lateral = \"membrane\"",
                 "loading.lateral");
 
+    // A Brazilian disc has no lateral surface: nothing for a membrane, or a 3D DIC surface, to wrap.
+    if (scene.loading.mode == "brazilian" && scene.membrane.enabled)
+      fail_key(scene, "membrane.enabled", "a Brazilian disc has no lateral surface for the membrane to wrap",
+               "loading.mode");
+    if (scene.loading.mode == "brazilian" && scene.dimension == 3 && scene.dic.enabled)
+      fail_key(scene, "dic.enabled", "3D virtual DIC looks at the lateral surface, which a Brazilian disc does not have",
+               "loading.mode");
     if (scene.loading.mode == "brazilian" && scene.dimension == 3 && sp.shape != "cylinder")
-      fail_pair(scene, "loading.mode", "a 3D Brazilian disc is cut from a cylinder (lab/brazilian.hpp)", "specimen.shape");
+      fail_key(scene, "loading.mode", "a 3D Brazilian disc is cut from a cylinder (lab/brazilian.hpp)", "specimen.shape");
     if (scene.loading.mode == "triaxial" && !(scene.loading.confining_stress > 0))
-      fail_pair(scene, "loading.confining_stress", "must be > 0 (Pa) for a triaxial test",
+      fail_key(scene, "loading.confining_stress", "must be > 0 (Pa) for a triaxial test",
                 "loading.mode");
   }
 };
@@ -471,14 +464,14 @@ toml::table override_value(const std::string& text) {
 }
 
 // Puts "key=value" into the document at the dotted key, creating tables as needed.
-void apply_override(Reader& reader, const std::string& text) {
+void apply_override(Reader& reader, const std::string& text, const std::string& source) {
   auto eq = text.find('=');
   std::string path = eq == std::string::npos ? "" : trim(text.substr(0, eq));
   std::vector<std::string> parts = split(path, '.');
   bool well_formed = eq != std::string::npos;
   for (const std::string& part : parts) well_formed = well_formed && !part.empty();
   if (!well_formed)
-    throw InputError("--set \"" + text +
+    throw InputError(source + " \"" + text +
                      "\": expected key=value with a dotted key, e.g. loading.confining_stress=3e6");
 
   toml::table* table = &reader.root;
@@ -488,24 +481,26 @@ void apply_override(Reader& reader, const std::string& text) {
     toml::node* child = table->get(parts[i]);
     if (!child || !child->is_table()) {
       table->insert_or_assign(parts[i], toml::table{});
-      reader.from_set.insert(prefix);
+      reader.override_source[prefix] = source;
       child = table->get(parts[i]);
     }
     table = child->as_table();
   }
   toml::table value = override_value(trim(text.substr(eq + 1)));
   table->insert_or_assign(parts.back(), std::move(*value.get("v")));
-  reader.from_set.insert(path);
+  reader.override_source[path] = source;
 }
 
 }  // namespace
 
 Scene parse_scene(const std::string& text, const std::string& source_name,
-                  const std::vector<std::string>& overrides) {
+                  const std::vector<std::string>& overrides, const std::vector<std::string>& sources) {
   Reader reader;
   reader.source_name = source_name;
   reader.root = parse_toml(text, source_name);
-  for (const std::string& o : overrides) apply_override(reader, o);
+  std::vector<std::string> override_sources(overrides.size(), "--set");
+  for (std::size_t k = 0; k < sources.size() && k < overrides.size(); ++k) override_sources[k] = sources[k];
+  for (std::size_t k = 0; k < overrides.size(); ++k) apply_override(reader, overrides[k], override_sources[k]);
 
   Scene scene;
   reader.check_names();
@@ -514,11 +509,47 @@ Scene parse_scene(const std::string& text, const std::string& source_name,
   scene.source_text = text;
   scene.source_name = source_name;
   scene.overrides = overrides;
+  scene.override_sources = override_sources;
   return scene;
 }
 
-Scene load_scene(const std::string& path, const std::vector<std::string>& overrides) {
-  return parse_scene(read_text_file(path, "the scene file"), path, overrides);
+Scene load_scene(const std::string& path, const std::vector<std::string>& overrides,
+                 const std::vector<std::string>& sources) {
+  return parse_scene(read_text_file(path, "the scene file"), path, overrides, sources);
+}
+
+Scene with_override(const Scene& scene, const std::string& override_text, const std::string& source) {
+  std::vector<std::string> overrides = scene.overrides, sources = scene.override_sources;
+  overrides.push_back(override_text);
+  sources.push_back(source);
+  return parse_scene(scene.source_text, scene.source_name, overrides, sources);
+}
+
+void fail_key(const Scene& scene, const std::string& key, const std::string& message, const std::string& other) {
+  Scene copy = scene;  // the key table's accessors take a mutable Scene
+  auto given_text = [&](const std::string& name, std::string& where, std::string& value) {
+    auto it = scene.given.find(name);
+    if (it != scene.given.end()) {
+      where = it->second.where;
+      value = it->second.text;
+    } else {
+      where = "default";
+      value = value_text(key_named(name), copy);
+    }
+  };
+  std::string where, value;
+  given_text(key, where, value);
+  if (where == "default") {
+    where = scene.source_name;
+    value += " (default)";
+  }
+  std::string text = message;
+  if (!other.empty()) {
+    std::string other_where, other_value;
+    given_text(other, other_where, other_value);
+    text += " (" + other + " = " + value_text(key_named(other), copy) + ", " + other_where + ")";
+  }
+  throw InputError(value_message(where, key, value, text));
 }
 
 std::vector<std::pair<std::string, std::string>> resolved_parameters(const Scene& scene) {

@@ -3,6 +3,7 @@
 #pragma once
 #include <array>
 #include <cstdint>
+#include <map>
 #include <string>
 #include <utility>
 #include <vector>
@@ -170,15 +171,34 @@ struct Scene {
 
   std::string source_text;  // the scene file as given
   std::string source_name;  // its path
-  std::vector<std::string> overrides;  // --set key=value, in order
+  std::vector<std::string> overrides;         // --set key=value, in order
+  std::vector<std::string> override_sources;  // where each came from: --set, --series, --set-file FILE
+
+  // The keys the scene file or the command line gave: where ("scene.toml:12", "--set") and the
+  // value as written, so that a check made after parsing blames what the user wrote.
+  struct Given {
+    std::string where;
+    std::string text;
+  };
+  std::map<std::string, Given> given;
 };
 
 // Reads a scene: text (TOML) plus "key=value" overrides (TOML values, e.g.
 // "loading.confining_stress=3e6", "specimen.shape=\"cylinder\""). Throws InputError naming the
-// key, its line, the value and what is allowed.
+// key, its line, the value and what is allowed. `sources` names where each override came from
+// (default: --set).
 Scene parse_scene(const std::string& text, const std::string& source_name,
-                  const std::vector<std::string>& overrides = {});
-Scene load_scene(const std::string& path, const std::vector<std::string>& overrides = {});
+                  const std::vector<std::string>& overrides = {}, const std::vector<std::string>& sources = {});
+Scene load_scene(const std::string& path, const std::vector<std::string>& overrides = {},
+                 const std::vector<std::string>& sources = {});
+
+// The same scene with one more override from `source` ("--series").
+Scene with_override(const Scene& scene, const std::string& override_text, const std::string& source);
+
+// A check across keys failed: "WHERE: KEY = VALUE: MESSAGE (OTHER = VALUE, WHERE)", where WHERE is
+// the line or option that gave the key, or "default"; `other` may be empty.
+[[noreturn]] void fail_key(const Scene& scene, const std::string& key, const std::string& message,
+                           const std::string& other = "");
 
 // One key of the scene's key table, for tools and tests that walk every key.
 struct SceneKeyInfo {

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <filesystem>
 #include <fstream>
 #include <sstream>
 
@@ -90,7 +91,25 @@ std::string source_line(const std::string& source_name, const toml::node& node) 
 
 // ---- Reading -------------------------------------------------------------------------------
 
+std::string not_a_regular_file(const std::string& path) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  const fs::file_status status = fs::status(path, ec);
+  switch (status.type()) {
+    case fs::file_type::regular: return "";
+    case fs::file_type::not_found: return "no such file";
+    case fs::file_type::directory: return "it is a folder, not a file";
+    case fs::file_type::fifo: return "it is a FIFO, not a regular file";
+    case fs::file_type::socket: return "it is a socket, not a regular file";
+    case fs::file_type::block:
+    case fs::file_type::character: return "it is a device, not a regular file";
+    default: return ec ? ec.message() : "it is not a regular file";
+  }
+}
+
 std::string read_text_file(const std::string& path, const std::string& what) {
+  const std::string problem = not_a_regular_file(path);
+  if (!problem.empty()) throw InputError(path + ": cannot read " + what + ": " + problem);
   std::ifstream in(path, std::ios::binary);
   if (!in) throw InputError(path + ": cannot read " + what);
   std::ostringstream text;

@@ -46,7 +46,12 @@ std::string source_line(const std::string& source_name, const toml::node& node);
 
 // ---- Reading -------------------------------------------------------------------------------
 
-// The whole file; an InputError "PATH: cannot read WHAT" when it cannot be read.
+// Why `path` cannot be read as a regular file ("no such file", "it is a folder, not a file", "it
+// is a FIFO, not a regular file", ...), or "" when it can be. Checked before opening, so that a
+// folder is never read as an empty file and a FIFO never blocks.
+std::string not_a_regular_file(const std::string& path);
+
+// The whole file; an InputError "PATH: cannot read WHAT: WHY" when it cannot be read.
 std::string read_text_file(const std::string& path, const std::string& what);
 
 // Parses TOML text; a syntax error is an InputError "NAME:LINE: TOML syntax error: ...".

@@ -21,6 +21,7 @@
 #include "lab/laboratory_test.hpp"
 #include "lab/packing.hpp"
 #include "lab/recorder.hpp"
+#include "lab/scene_check.hpp"
 #include "lab/tables.hpp"
 
 namespace fjdem {
@@ -68,9 +69,7 @@ std::pair<double, double> estimated_bytes(const Scene& scene, const RunOptions& 
   const double checkpoint = n * (8.0 * (5 * Dim + 2 * spin + 4 + kMaxWalls * Dim) + 4) +
                             pairs * (8.0 * (3 * Dim + 2 * spin + 2) + 28 + elements * (20.0 + 8 * (Dim - 1)));
   const double r_min = 2.0 * sp.mean_radius / (1.0 + sp.radius_ratio);
-  const ContactLaw law = loading_config(scene, r_min).law;
-  const double mass = scene.material.density * particle_volume<Dim>(r_min);
-  const double largest_dt = scene.time.safety * std::sqrt(mass / wall_normal_stiffness<Dim>(r_min, law));
+  const double largest_dt = scene.time.safety * estimated_critical_dt<Dim>(scene, r_min);
   const bool loads = !options.pack_only && scene.loading.mode != "none";
   const double steps =
       loads ? scene.loading.max_axial_strain * sp.height / (2.0 * scene.loading.platen_speed * largest_dt) : 0.0;
@@ -153,13 +152,14 @@ RunSummary run_dimension(const Scene& scene, const RunOptions& options) {
 
   StopSignals stop_signals;  // SIGINT, SIGTERM: a checkpoint, then a clean stop (docs/checkpoint.md)
   const bool restart = !options.restart.empty();
+  if (!restart) check_scene(scene);  // a restart's scene is the one its run checked
   RestartPoint restart_point;
   if (restart) restart_point = open_restart(scene, options, summary.output_file);
   const CheckpointSchedule checkpoints = checkpoint_schedule(scene, summary.output_file);
   // The files are checked before any step: before packing, or once the specimen is read.
   const bool packs = !restart && scene.specimen.load_from.empty();
   if (packs) check_run_files<Dim>(scene, options, summary.output_file, draw_radii(scene).size(), false);
-  SpecimenData specimen = restart ? read_specimen(summary.output_file)  // the specimen the run began with
+  SpecimenData specimen = restart ? read_specimen(summary.output_file, "the output of --restart")  // the specimen the run began with
                           : packs ? pack_specimen<Dim>(scene, progress)
                                   : read_specimen(scene.specimen.load_from);
   if (!packs) check_run_files<Dim>(scene, options, summary.output_file, specimen.count(), restart);
@@ -229,6 +229,8 @@ std::vector<RunSummary> run_series(const Scene& scene, const std::string& key, c
   namespace fs = std::filesystem;
   const fs::path base = options.output.empty() ? fs::path(scene.output.file) : fs::path(options.output);
   const std::string stem = (base.parent_path() / base.stem()).string();
+  // Every run's scene is read and checked before the specimen is packed.
+  for (const auto& value : values) check_scene(with_override(scene, key + "=" + value, "--series"));
   Scene first = scene;
   if (first.specimen.load_from.empty()) {
     // Pack once; every run of the series loads the same specimen.
@@ -240,10 +242,8 @@ std::vector<RunSummary> run_series(const Scene& scene, const std::string& key, c
   }
   std::vector<RunSummary> runs;
   for (size_t k = 0; k < values.size(); ++k) {
-    std::vector<std::string> overrides = scene.overrides;
-    overrides.push_back("specimen.load_from=\"" + first.specimen.load_from + "\"");
-    overrides.push_back(key + "=" + values[k]);
-    const Scene one = parse_scene(scene.source_text, scene.source_name, overrides);
+    const Scene one = with_override(with_override(scene, "specimen.load_from=\"" + first.specimen.load_from + "\"", "--series"),
+                                    key + "=" + values[k], "--series");
     RunOptions run = options;
     run.output = stem + "_" + std::to_string(k + 1) + ".h5";
     runs.push_back(run_scene(one, run));
