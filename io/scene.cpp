@@ -304,7 +304,7 @@ struct Reader {
 
   [[noreturn]] void fail(const std::string& path, const toml::node& node,
                          const std::string& message) const {
-    throw InputError(value_message(where(path, node), path, node_text(node, ValueStyle::kToml), message));
+    throw InputError(value_message(where(path, node), key_text(path), node_text(node, ValueStyle::kToml), message));
   }
 
   [[noreturn]] void reject(const Key& key, const toml::node& node) const {
@@ -368,7 +368,7 @@ struct Reader {
       if (contains(top, name)) continue;
       if (!contains(tables, name)) {
         if (node.is_table())
-          throw InputError(where(name, node) + ": [" + name + "]: unknown table; allowed: " + allowed);
+          throw InputError(where(name, node) + ": [" + key_text(name) + "]: unknown table; allowed: " + allowed);
         fail(name, node, unknown_key_message("", allowed));
       }
       if (!node.is_table()) fail(name, node, "must be a table [" + name + "]");
@@ -471,8 +471,8 @@ void apply_override(Reader& reader, const std::string& text, const std::string& 
   bool well_formed = eq != std::string::npos;
   for (const std::string& part : parts) well_formed = well_formed && !part.empty();
   if (!well_formed)
-    throw InputError(source + " \"" + text +
-                     "\": expected key=value with a dotted key, e.g. loading.confining_stress=3e6");
+    throw InputError(source + " " + toml_string(text) +
+                     ": expected key=value with a dotted key, e.g. loading.confining_stress=3e6");
 
   toml::table* table = &reader.root;
   std::string prefix;

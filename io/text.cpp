@@ -51,6 +51,22 @@ std::string toml_string(const std::string& s) {
   return out + "\"";
 }
 
+std::string key_text(const std::string& dotted) {
+  auto bare = [](const std::string& part) {
+    return !part.empty() && std::all_of(part.begin(), part.end(), [](char c) {
+      return (c >= 'A' && c <= 'Z') || (c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') || c == '_' || c == '-';
+    });
+  };
+  std::string out;
+  for (std::size_t start = 0;;) {
+    const std::size_t end = dotted.find('.', start);
+    const std::string part = dotted.substr(start, end == std::string::npos ? std::string::npos : end - start);
+    out += (start ? "." : "") + (bare(part) ? part : toml_string(part));
+    if (end == std::string::npos) return out;
+    start = end + 1;
+  }
+}
+
 // ---- TOML values in messages ---------------------------------------------------------------
 
 std::string node_text(const toml::node& node, ValueStyle style) {

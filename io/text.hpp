@@ -27,6 +27,10 @@ std::string toml_real(double v, int first_digits);
 // A TOML basic string: quoted, with escapes.
 std::string toml_string(const std::string& s);
 
+// A dotted key as TOML writes it: each part bare where it can be, else quoted with escapes, so
+// that a quoted key holding a newline keeps a message on one line.
+std::string key_text(const std::string& dotted);
+
 // ---- TOML values in messages ---------------------------------------------------------------
 
 // How node_text writes a value. kToml: as TOML (the scene: 3000000.0, "a\"b", [1.0, 2.0]);
