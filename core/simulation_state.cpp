@@ -289,6 +289,7 @@ void Simulation<Dim>::load_state(StateReader& r) {
   }
   copy_to_device(tallies_.wall_sums, sums);
   loads_on_host_ = true;
+  check_state();  // a state that fails its checks is named at its own step, not found in the next
 }
 
 // Defined here, instantiated here; the rest of Simulation is instantiated in core/simulation.cpp.

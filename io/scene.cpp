@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <climits>
+#include <cmath>
 #include <cstdio>
 #include <limits>
 #include <map>
@@ -21,6 +22,7 @@ namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
 constexpr double kMinRadiiAcross = 10.0;  // smallest specimen size, in mean radii
+constexpr double kPi = 3.14159265358979323846;
 
 // Where a key's value lives in a Scene; the alternative says the key's type.
 using Field = std::variant<double*, int*, std::uint64_t*, bool*, std::string*,
@@ -416,6 +418,24 @@ struct Reader {
                 smallest);
     }
 
+    // The particles packing would draw: the solid volume over the expected volume of a radius
+    // uniform in [r_min, r_max] (the mean of r^d), before drawing 5e7 of them takes minutes.
+    const double r_min = 2.0 * sp.mean_radius / (1.0 + sp.radius_ratio), r_max = sp.radius_ratio * r_min;
+    const int d = scene.dimension;
+    const double mean_power = r_max > r_min ? (std::pow(r_max, d + 1) - std::pow(r_min, d + 1)) / ((d + 1) * (r_max - r_min))
+                                            : std::pow(r_min, d);
+    const double volume = d == 2 ? sp.width * sp.height
+                          : sp.shape == "cylinder" ? 0.25 * kPi * sp.width * sp.width * sp.height
+                                                   : sp.width * sp.depth * sp.height;
+    const double particles = (1.0 - sp.porosity) * volume / ((d == 2 ? kPi : 4.0 / 3.0 * kPi) * mean_power);
+    if (sp.load_from.empty() && !(particles <= kMaxParticles)) {
+      char count[32];
+      std::snprintf(count, sizeof count, "%.3g", particles);
+      fail_key(scene, "specimen.mean_radius",
+               std::string("would pack about ") + count + " particles, more than 5e7: use larger particles or a smaller specimen",
+               smallest);
+    }
+
     if (scene.flat_joint.rings * scene.flat_joint.sectors > 32)
       fail_key(scene, "flat_joint.sectors", "rings x sectors must be at most 32 elements per joint",
                 "flat_joint.rings");
@@ -503,6 +523,7 @@ Scene parse_scene(const std::string& text, const std::string& source_name,
   for (std::size_t k = 0; k < overrides.size(); ++k) apply_override(reader, overrides[k], override_sources[k]);
 
   Scene scene;
+  scene.source_name = source_name;  // the checks below name it
   reader.check_names();
   reader.read_keys(scene);
   reader.check_consistency(scene);

@@ -150,6 +150,9 @@ struct DicParams {
   int field_interval = 1;            // evaluations between written field frames
 };
 
+// The most particles a specimen may have (fjdem check refuses more from the drawn radii' expected volume).
+constexpr double kMaxParticles = 5e7;
+
 struct Scene {
   std::string title;
   int dimension = 2;

@@ -49,7 +49,7 @@ std::vector<double> draw_radii(const Scene& scene) {
     const double r = r_min + (r_max - r_min) * uniform(rng);
     radii.push_back(r);
     solid += ball_volume(scene.dimension, r);
-    if (radii.size() > 50000000) throw InputError("specimen.mean_radius: more than 5e7 particles");
+    if (radii.size() > kMaxParticles) fail_key(scene, "specimen.mean_radius", "more than 5e7 particles");
   }
   // A common scale factor (within a fraction of a percent of 1) makes the porosity exact.
   const double scale = std::pow(target / solid, 1.0 / scene.dimension);

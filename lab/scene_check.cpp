@@ -105,17 +105,21 @@ void check_membrane_mesh(const Scene& scene, const SpecimenData& specimen) {
     const int middle = mesh.rows / 2;
     for (std::size_t f = 0; f < mesh.elements.size(); ++f) {
       if (mesh.row[mesh.elements[f][0]] != middle) continue;
-      Vec<Dim> corner[Dim], centre{};
+      Vec<Dim> corner[Dim], centroid{};
       corners(f, corner);
-      for (int a = 0; a < Dim; ++a) centre += (1.0 / Dim) * corner[a];
-      centre += largest * facet_inward_normal<Dim>(corner);
-      int within = 0;
-      for (std::size_t g = 0; g < mesh.elements.size(); ++g) {
-        Vec<Dim> other[Dim];
-        corners(g, other);
-        within += norm(centre - closest_point_on_facet<Dim>(centre, other).point) < reach;
+      for (int a = 0; a < Dim; ++a) centroid += (1.0 / Dim) * corner[a];
+      const Vec<Dim> inward = largest * facet_inward_normal<Dim>(corner);
+      // Touching the facet's middle, and above its first node, where several facets meet.
+      for (const Vec<Dim>& touch : {centroid, corner[0]}) {
+        const Vec<Dim> centre = touch + inward;
+        int within = 0;
+        for (std::size_t g = 0; g < mesh.elements.size(); ++g) {
+          Vec<Dim> other[Dim];
+          corners(g, other);
+          within += norm(centre - closest_point_on_facet<Dim>(centre, other).point) < reach;
+        }
+        most = std::max(most, static_cast<double>(within));
       }
-      most = std::max(most, static_cast<double>(within));
     }
   }
   if (most <= kMaxFacetCandidates) return;

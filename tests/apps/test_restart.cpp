@@ -328,7 +328,7 @@ TEST_CASE("damaged checkpoints are refused with exit 2; a NaN planted in one is 
   INFO(r.output);
   CHECK(r.code == 2);
   CHECK_THAT(r.output, Catch::Contains("particle 17") && Catch::Contains("position x is not finite") &&
-                           Catch::Contains("at step ") && Catch::Contains("the last checkpoint"));
+                           Catch::Contains("at step 600 ") && Catch::Contains("the last checkpoint"));
   // What a fault leaves: a readable output and the checkpoint it stopped after.
   CHECK(opens_closed(out));
   CHECK_NOTHROW(fjdem::CheckpointReader(checkpoint.string()));

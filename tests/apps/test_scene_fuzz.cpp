@@ -358,20 +358,6 @@ std::vector<Case> random_cases() {
   return cases;
 }
 
-// Cases refused for a reason the parser does not own, left for the cross-key rules of
-// check_consistency; set FJDEM_FUZZ_LEFT_OPEN=1 to run them. A mean radius of the smallest double
-// passes the range (> 0) and the size rule, and draw_radii then draws 5e7 radii (seconds, 400 MB)
-// before its own message, which names no file, line or --set.
-const std::vector<std::string> kLeftOpen = {
-    "specimen.mean_radius = 4.9406564584124654e-324 (the next double inside the bound)",
-    "--set specimen.mean_radius=4.9406564584124654e-324 (the next double inside the bound)",
-};
-
-bool left_open(const Case& c) {
-  return !std::getenv("FJDEM_FUZZ_LEFT_OPEN") &&
-         std::find(kLeftOpen.begin(), kLeftOpen.end(), c.label) != kLeftOpen.end();
-}
-
 bool names(const std::string& message, const std::string& what) { return message.find(what) != std::string::npos; }
 
 // "PATH:N" somewhere in the message, N a line number.
@@ -500,7 +486,7 @@ std::string binary_problems(const Case& c, const Parsed& p, const fs::path& fold
 void run_cases(const std::vector<Case>& all) {
   std::vector<Case> cases;
   for (const Case& c : all)
-    if (!left_open(c)) cases.push_back(c);
+    cases.push_back(c);
   const fs::path dir = fjdem::testing::scratch("scene_fuzz");
   auto folder = [&](std::size_t i) { return dir / std::to_string(i); };
   std::vector<Parsed> parsed(cases.size());

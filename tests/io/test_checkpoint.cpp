@@ -256,7 +256,10 @@ TEST_CASE("a NaN velocity stops the run within one check interval, naming the pa
   // NaN forces, but the scan reports positions first, which points at the particle it began with.
   CHECK_THAT(message, Catch::Contains("particle 77") && Catch::Contains("not finite"));
   CHECK(sim.step_count() <= 5 + sim.config().fault_check_interval);
-  CHECK_THAT(message, Catch::Contains("at step " + std::to_string(sim.step_count())));
+  // Found within the step it arose in, by the rebuild its NaN position forces (the step count
+  // stays at the steps completed), or else by the check at the end of a step.
+  const std::string found = "during step " + std::to_string(sim.step_count() + 1) + " ";
+  CHECK_THAT(message, Catch::Contains(found) || Catch::Contains("at step " + std::to_string(sim.step_count()) + " "));
 }
 
 TEST_CASE("a particle leaving the specimen's region is reported with its id, step and position", "[faults]") {
@@ -272,8 +275,10 @@ TEST_CASE("a particle leaving the specimen's region is reported with its id, ste
   Simulation<2> sim(p, walls, config);
   const std::string message = fault_of(sim, 2000);
   INFO(message);
-  CHECK_THAT(message, Catch::Contains("particle 143") && Catch::Contains("left the specimen's bounding region") &&
-                          Catch::Contains("at step " + std::to_string(sim.step_count())));
+  CHECK_THAT(message, Catch::Contains("particle 143") && Catch::Contains("left the specimen's bounding region"));
+  // Within the step it left in (a rebuild's check), or at the check after it.
+  const std::string found = "during step " + std::to_string(sim.step_count() + 1) + " ";
+  CHECK_THAT(message, Catch::Contains(found) || Catch::Contains("at step " + std::to_string(sim.step_count()) + " "));
 }
 
 TEST_CASE("a time step forced above the critical one is caught as a kinetic-energy blow-up while finite",

@@ -243,7 +243,7 @@ seed = 18446744073709551
 [specimen]
 shape = "cylinder"
 width = 0.1
-mean_radius = 0.000123456789012345
+mean_radius = 0.000523456789012345
 [material]
 effective_modulus = 3.3e9
 [time]
