@@ -10,8 +10,9 @@
 namespace fjdem {
 namespace detail {
 
-// The format a checkpoint is written in: in its seal and in its /format attribute.
-constexpr std::int64_t kCheckpointFormat = 1;
+// The format a checkpoint is written in: in its seal and in its /format attribute. 2: the
+// acoustic-emission store saves the event slots in use, not all of event_capacity.
+constexpr std::int64_t kCheckpointFormat = 2;
 // The seal lives in HDF5's user block, which the library skips; 512 bytes is its smallest size.
 constexpr std::size_t kSealBytes = 512;
 

@@ -24,6 +24,44 @@ void init_free_slots(const Events& ev, int capacity) {
   });
 }
 
+// Row `from_slot` of `from` into row `to_slot` of `to`: host Views of rank 1 to 3, slot first.
+template <class From, class To>
+void copy_slot(const From& from, int from_slot, const To& to, int to_slot) {
+  constexpr int rank = static_cast<int>(From::rank);
+  if constexpr (rank == 1) {
+    to(to_slot) = from(from_slot);
+  } else if constexpr (rank == 2) {
+    for (size_t j = 0; j < from.extent(1); ++j) to(to_slot, j) = from(from_slot, j);
+  } else {
+    static_assert(rank == 3, "event fields have rank 1 to 3");
+    for (size_t j = 0; j < from.extent(1); ++j)
+      for (size_t k = 0; k < from.extent(2); ++k) to(to_slot, j, k) = from(from_slot, j, k);
+  }
+}
+
+// A host View shaped like the event field `full`, with `rows` slots.
+template <class View>
+auto host_rows(const View& full, std::size_t rows) {
+  using Rows = Kokkos::View<typename View::non_const_data_type, Kokkos::HostSpace>;
+  constexpr int dynamic = static_cast<int>(Rows::rank_dynamic);
+  if constexpr (dynamic == 1) return Rows("ae_rows", rows);
+  else if constexpr (dynamic == 2) return Rows("ae_rows", rows, full.extent(1));
+  else return Rows("ae_rows", rows, full.extent(1), full.extent(2));
+}
+
+// The first n entries of a device list.
+inline std::vector<int> list_prefix(const Kokkos::View<int*>& list, long n) {
+  auto host = mirror_on_host(Kokkos::subview(list, std::make_pair(0L, n)));
+  return std::vector<int>(host.data(), host.data() + n);
+}
+
+// The slots a checkpoint saves a row for, in the order of its rows: the open events, then the
+// closed ones not yet drained.
+inline std::vector<int> slots_in_use(std::vector<int> active, const std::vector<int>& finished) {
+  active.insert(active.end(), finished.begin(), finished.end());
+  return active;
+}
+
 }  // namespace detail
 
 template <int Dim>
@@ -197,12 +235,8 @@ AcousticEmission<Dim>::AcousticEmission(const AeParams& params, int crack_capaci
 
 template <int Dim>
 template <class Visit>
-void AcousticEmission<Dim>::for_each_view(Visit&& visit) const {
+void AcousticEmission<Dim>::for_each_event_field(Visit&& visit) const {
   const auto& e = events_;
-  visit("counters", e.counters);
-  visit("active_list", e.active_list);
-  visit("finished_list", e.finished_list);
-  visit("free_list", e.free_list);
   visit("id", e.id);
   visit("first_step", e.first_step);
   visit("last_crack_step", e.last_crack_step);
@@ -222,16 +256,62 @@ void AcousticEmission<Dim>::for_each_view(Visit&& visit) const {
   visit("best_m0", e.best_m0);
 }
 
+// Gathered on the host from full mirrors: checkpoints are rare, and the slots in use are
+// scattered over the store.
 template <int Dim>
 void AcousticEmission<Dim>::save_checkpoint(StateWriter& w) const {
-  for_each_view([&](const char* name, const auto& view) { w.view(name, view); });
+  namespace d = detail;
+  const auto counters = mirror_on_host(events_.counters);
+  w.view("counters", counters);
+  const auto active = d::list_prefix(events_.active_list, counters(d::kActive));
+  const auto finished = d::list_prefix(events_.finished_list, counters(d::kFinished));
+  w.vector("active_list", active);
+  w.vector("finished_list", finished);
+  // In its order, so that the restarted run hands out the same slots.
+  w.vector("free_list", d::list_prefix(events_.free_list, counters(d::kFree)));
+  const auto used = d::slots_in_use(active, finished);
+  for_each_event_field([&](const char* name, const auto& field) {
+    const auto full = mirror_on_host(field);
+    const auto rows = d::host_rows(full, used.size());
+    for (std::size_t r = 0; r < used.size(); ++r) d::copy_slot(full, used[r], rows, static_cast<int>(r));
+    w.view(name, rows);
+  });
   w.value("maybe_active", maybe_active_);
   w.value("peak_held", peak_held_);
 }
 
+// Into a store of the scene's event_capacity: each saved row back into its own slot.
 template <int Dim>
 void AcousticEmission<Dim>::load_checkpoint(StateReader& r) {
-  for_each_view([&](const char* name, const auto& view) { r.view_into(name, view); });
+  namespace d = detail;
+  r.view_into("counters", events_.counters);
+  const auto counters = mirror_on_host(events_.counters);
+  const long held = counters(d::kActive) + counters(d::kFinished);
+  if (counters(d::kActive) < 0 || counters(d::kFinished) < 0 || counters(d::kFree) < 0 ||
+      held + counters(d::kFree) != events_.capacity)
+    r.fail("acoustic_emission: its event lists do not make up event_capacity = " + std::to_string(events_.capacity) +
+           " slots");
+  auto read_list = [&](const char* name, const Kokkos::View<int*>& list, long n) {
+    const auto slots = r.vector<int>(name);
+    if (static_cast<long>(slots.size()) != n)
+      r.fail(std::string("acoustic_emission/") + name + " holds " + std::to_string(slots.size()) + " slots, not " +
+             std::to_string(n));
+    const auto host = mirror_on_host(list);
+    for (std::size_t i = 0; i < slots.size(); ++i) host(i) = slots[i];
+    copy_to_device(list, host);
+    return slots;
+  };
+  const auto active = read_list("active_list", events_.active_list, counters(d::kActive));
+  const auto finished = read_list("finished_list", events_.finished_list, counters(d::kFinished));
+  read_list("free_list", events_.free_list, counters(d::kFree));
+  const auto used = d::slots_in_use(active, finished);
+  for_each_event_field([&](const char* name, const auto& field) {
+    const auto full = mirror_on_host(field);
+    const auto rows = d::host_rows(full, used.size());
+    r.view_into(name, rows);  // refuses another shape
+    for (std::size_t k = 0; k < used.size(); ++k) d::copy_slot(rows, static_cast<int>(k), full, used[k]);
+    copy_to_device(field, full);
+  });
   maybe_active_ = r.flag("maybe_active");
   peak_held_ = static_cast<int>(r.integer("peak_held"));
 }

@@ -214,8 +214,10 @@ class AcousticEmission {
   // The most event slots in use at once so far (open and waiting), for sizing event_capacity.
   int peak_held() const { return peak_held_; }
 
-  // Checkpoints (core/state_archive.hpp): every device array of the events, so that open events go
-  // on after a restart. Only declared here, so that this header needs no checkpoint code.
+  // Checkpoints (core/state_archive.hpp): the counters, the three slot lists and one row per slot
+  // in use (open events, and closed ones not yet drained), so that open events go on after a
+  // restart and the file grows with the events held, not with event_capacity. Only declared
+  // here, so that this header needs no checkpoint code.
   void save_checkpoint(StateWriter& w) const;
   void load_checkpoint(StateReader& r);
 
@@ -233,9 +235,9 @@ class AcousticEmission {
  private:
   void check_overflow(long bits) const;
 
-  // Calls visit(name, view) for every device array that a checkpoint holds.
+  // Calls visit(name, field) for every per-slot array that a checkpoint saves the rows in use of.
   template <class Visit>
-  void for_each_view(Visit&& visit) const;
+  void for_each_event_field(Visit&& visit) const;
 
   AeParams params_;
   AeEventStore<Dim> events_;

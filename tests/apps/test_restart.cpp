@@ -18,6 +18,7 @@
 #include <string>
 #include <thread>
 
+#include "core/ae_record.hpp"
 #include "io/checkpoint.hpp"
 #include "tests/support.hpp"
 
@@ -87,8 +88,10 @@ bool wait_for(const fs::path& path, double seconds) {
 // Runs fjdem with checkpoints every 400 steps in the background, kills it with SIGKILL once it
 // has written `checkpoints` of them and `after_ms` more have passed, and restarts it from the
 // last one. Each checkpoint replaces the last by a rename, so a new inode is a new checkpoint.
+// `restored`, when given, receives a copy of the checkpoint the run restarts from.
 fjdem::testing::CommandResult kill_and_restart(const std::string& args, const fs::path& out, const fs::path& checkpoint,
-                                               size_t checkpoints, int after_ms, const std::string& scene = kScene) {
+                                               size_t checkpoints, int after_ms, const std::string& scene = kScene,
+                                               const fs::path& restored = {}) {
   const std::string with_checkpoints = args + " --set checkpoint.interval_steps=400";
   Background run(with_checkpoints + " --output " + out.string(), scene);
   REQUIRE(wait_for(checkpoint, 120));
@@ -102,6 +105,7 @@ fjdem::testing::CommandResult kill_and_restart(const std::string& args, const fs
   kill(run.pid, SIGKILL);
   const int status = run.wait_status();
   if (!(WIFSIGNALED(status) && WTERMSIG(status) == SIGKILL)) WARN("the run ended before the kill: " << run.output());
+  if (!restored.empty()) fs::copy_file(checkpoint, restored, fs::copy_options::overwrite_existing);
   return fjdem_run(with_checkpoints + " --restart " + checkpoint.string(), scene);
 }
 
@@ -195,23 +199,42 @@ TEST_CASE("a run killed with SIGKILL and restarted from its checkpoint gives the
 }
 
 TEST_CASE("with acoustic emission on, a run killed with SIGKILL and restarted gives the uninterrupted run's catalogue "
-          "to the bit, events open at the checkpoint included",
+          "to the bit, events open at the checkpoint included; the checkpoint holds only the event slots in use",
           "[checkpoint][ae]") {
   const fs::path specimen = packed_specimen("restart_ae_specimen.h5");
   // Loaded to 0.8 % axial strain: cracks from about step 3,600 of 7,700 (0.37 %).
-  const std::string args = " --quiet --set specimen.load_from='\"" + specimen.string() +
-                           "\"' --set loading.max_axial_strain=0.008 --set acoustic_emission.enabled=true" +
-                           " --set output.frame_interval=1000";
+  const std::string without_ae = " --quiet --set specimen.load_from='\"" + specimen.string() +
+                                 "\"' --set loading.max_axial_strain=0.008 --set output.frame_interval=1000";
+  const std::string args = without_ae + " --set acoustic_emission.enabled=true";
   const fs::path reference = fjdem::testing::scratch("uninterrupted_ae.h5");
   REQUIRE(fjdem_run(args + " --output " + reference.string()).code == 0);
   const auto events = read_column(reference.string(), "/ae_events/id");
   REQUIRE(events.size() > 5);  // enough events that some are open at a checkpoint
 
   const fs::path out = fjdem::testing::scratch("killed_ae.h5"), checkpoint = fjdem::testing::scratch("killed_ae.ckpt.h5");
+  const fs::path restored = fjdem::testing::scratch("restored_ae.ckpt.h5");
   // Killed at its 13th checkpoint, that of step 4,800: cracks have begun and events are open.
-  const auto r = kill_and_restart(args, out, checkpoint, 13, 0);
+  const auto r = kill_and_restart(args, out, checkpoint, 13, 0, kScene, restored);
   INFO(r.output);
   REQUIRE(r.code == 0);
+
+  {  // one row per event slot in use (open, or closed and not yet drained), not per slot of event_capacity
+    const std::string store = "/simulation/acoustic_emission/";
+    const auto counters = read_column(restored.string(), store + "counters");  // active, finished, free, ...
+    const auto open = static_cast<std::size_t>(counters[0]), held = open + static_cast<std::size_t>(counters[1]);
+    CHECK(open > 0);
+    CHECK(read_column(restored.string(), store + "active_list").size() == open);
+    CHECK(read_column(restored.string(), store + "id").size() == held);
+    CHECK(read_column(restored.string(), store + "reference_force").size() ==
+          held * fjdem::kAeMaxSources * fjdem::kAeMaxPartners<2> * 2);
+    // The same run without acoustic emission takes the same steps (AE only observes), so its
+    // checkpoint of step 4,800 differs by the event store and the catalogue alone. At capacity
+    // (1,024 slots of 10 kB) the store made the checkpoint 25 times larger.
+    const fs::path plain = fjdem::testing::scratch("plain.h5");
+    REQUIRE(fjdem_run(without_ae + " --set checkpoint.interval_steps=4800 --output " + plain.string()).code == 0);
+    const auto plain_checkpoint = fs::path(plain).replace_extension(".ckpt.h5");
+    CHECK(fs::file_size(restored) < 2 * fs::file_size(plain_checkpoint));
+  }
   CHECK_THAT(r.output, Catch::Contains("restarted from step"));
   require_same_results(reference, out);
   for (const std::string& column : {"id", "first_step", "peak_step", "last_crack_step", "m0", "m_xx", "m_xy", "m_yy",

@@ -12,6 +12,7 @@
 
 #include "analysis/ae_catalogue.hpp"
 #include "core/simulation.hpp"
+#include "io/checkpoint.hpp"
 #include "tests/support.hpp"
 
 using namespace fjdem;
@@ -261,6 +262,95 @@ TEST_CASE("an event that would pass 32 source particles closes and the crack sta
   CHECK(events[1].sources == 4);
   CHECK(cracks_of(events[1]) == 2);
   CHECK(events[0].last_crack_step == 1);
+}
+
+TEST_CASE("a checkpoint of the event store holds one row per slot in use, and the events restored from it go on as "
+          "in the uninterrupted run",
+          "[ae][checkpoint]") {
+  // Events A (slot 0), B (1), C (2); A and B drained, so slots 0 and 1 return to the free list
+  // in that order; D takes slot 1. At the checkpoint D is open and C closed but not drained;
+  // after it a crack joins D and E takes slot 0.
+  auto cracks_at = [](long s) -> std::vector<HandBuilt::CrackSpec> {
+    if (s == 10) return {crack(0, 1, 1.0)};
+    if (s == 12) return {crack(6, 7, 13.0)};
+    if (s == 14) return {crack(12, 13, 25.0)};
+    if (s == 60) return {crack(0, 1, 1.0, 0.0, kTensionCrack, 1)};
+    if (s == 70) return {crack(2, 3, 5.0, 0.0, kShearCrack)};
+    if (s == 80) return {crack(14, 15, 29.0)};
+    return {};
+  };
+  // Forces before the first crack (the reference forces) and changes after it (the tensors).
+  auto forces_at = [](HandBuilt& h, long s) {
+    if (s == 5)
+      for (int i = 0; i < 15; ++i) h.set_force(i, i + 1, 0.1 * (i + 1), 0.01 * i);
+    if (s == 30 || s == 65 || s == 90)
+      for (int i = 0; i < 15; ++i) h.set_force(i, i + 1, 0.3 * (i + 1) + 1e-3 * s, -0.02 * i);
+  };
+  constexpr long kCheckpointStep = 60, kLastStep = 130;
+  const auto path = fjdem::testing::scratch("ae_store.ckpt.h5");
+  const AeParams params;  // event_capacity 1,024
+
+  HandBuilt h(row_of(16));
+  Runner uninterrupted(h, params);
+  std::vector<AeEventRecord> drained;
+  for (long s = 1; s <= kLastStep; ++s) {
+    forces_at(h, s);
+    uninterrupted.step(s, cracks_at(s));
+    if (s == 53) drained = uninterrupted.ae.drain(false);
+    if (s == kCheckpointStep) {
+      CheckpointWriter w(path.string());
+      {
+        auto group = w.group("acoustic_emission");
+        uninterrupted.ae.save_checkpoint(w);
+      }
+      w.commit();
+    }
+  }
+  REQUIRE(drained.size() == 2);  // A and B
+  const auto expected = uninterrupted.all();
+  REQUIRE(expected.size() == 3);  // C, D, E
+
+  HandBuilt g(row_of(16));  // the same particles and crack buffer, the events from the checkpoint
+  for (long s = 1; s <= kCheckpointStep; ++s) {
+    forces_at(g, s);
+    const auto cracks = cracks_at(s);
+    if (!cracks.empty()) g.add_cracks(s, cracks);
+  }
+  Runner restarted(g, params);
+  {
+    CheckpointReader r(path.string());
+    auto group = r.group("acoustic_emission");
+    CHECK(r.shape("active_list") == std::vector<std::uint64_t>{1});    // D
+    CHECK(r.shape("finished_list") == std::vector<std::uint64_t>{1});  // C
+    CHECK(r.shape("id") == std::vector<std::uint64_t>{2});
+    CHECK(r.shape("reference_force") ==
+          std::vector<std::uint64_t>{2, kAeMaxSources * kAeMaxPartners<2>, 2});
+    restarted.ae.load_checkpoint(r);
+  }
+  for (long s = kCheckpointStep + 1; s <= kLastStep; ++s) {
+    forces_at(g, s);
+    restarted.step(s, cracks_at(s));
+  }
+  const auto events = restarted.all();
+  CHECK(restarted.ae.peak_held() == uninterrupted.ae.peak_held());
+  REQUIRE(events.size() == expected.size());
+  for (std::size_t k = 0; k < events.size(); ++k) {
+    INFO("event " << expected[k].id);
+    const AeEventRecord &a = events[k], &b = expected[k];
+    CHECK(a.id == b.id);
+    CHECK(a.first_step == b.first_step);
+    CHECK(a.last_crack_step == b.last_crack_step);
+    CHECK(a.peak_step == b.peak_step);
+    CHECK(a.first_time == b.first_time);
+    CHECK(a.peak_time == b.peak_time);
+    CHECK(a.tension_cracks == b.tension_cracks);
+    CHECK(a.shear_cracks == b.shear_cracks);
+    CHECK(a.sources == b.sources);
+    CHECK(a.m0 == b.m0);  // to the bit: the same sums in the same order
+    CHECK(a.m0 > 0.0);
+    for (int q = 0; q < 3; ++q) CHECK(a.centre[q] == b.centre[q]);
+    for (int q = 0; q < kAeTensorSize; ++q) CHECK(a.tensor[q] == b.tensor[q]);
+  }
 }
 
 TEST_CASE("an opening crack, whose particles push on their neighbours, has a positive trace", "[ae][tensor]") {
