@@ -185,7 +185,12 @@ RunSummary run_dimension(const Scene& scene, const RunOptions& options) {
 
   XdmfRecorder xdmf(out, Dim, specimen.count(), frame_fields<Dim>(), scene.flat_joint.enabled);
   if (restart) {
-    test.load_checkpoint(*restart_point.reader);
+    try {
+      test.load_checkpoint(*restart_point.reader);  // its state is checked as the run's would be
+    } catch (const RuntimeError& e) {
+      throw RuntimeError(std::string(e.what()) + "; the last checkpoint, \"" + options.restart +
+                         "\", holds this state, so the run cannot go on from it");
+    }
     xdmf.resume(out);  // the frames written before the checkpoint
     summary.restarted_from_step = restart_point.step;
   }
