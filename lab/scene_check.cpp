@@ -65,19 +65,14 @@ void check_time_step(const Scene& scene, const SpecimenData& specimen) {
                  "use a smaller dt, time.dt = 0 (automatic) or time.force_dt = true");
 }
 
-// 2D virtual DIC lays a grid over the specimen's face; its spacing must fit in it.
+// 2D virtual DIC lays a grid over the specimen's face; its spacing must fit in it. (The default,
+// 6 mean radii, always does: a specimen is at least 10 across.)
 void check_dic_grid(const Scene& scene, const SpecimenData& specimen) {
-  if (!scene.dic.enabled || scene.dimension != 2 || specimen.radius.empty()) return;
-  double mean_radius = 0.0;
-  for (double r : specimen.radius) mean_radius += r / specimen.radius.size();
-  const double spacing = scene.dic.spacing > 0 ? scene.dic.spacing : 6.0 * mean_radius;
+  if (!scene.dic.enabled || scene.dimension != 2 || !(scene.dic.spacing > 0)) return;
   // A Brazilian disc is cut from the specimen: its face is at most its diameter across.
   const double face = std::min(specimen.width, specimen.height);
-  if (spacing < face) return;
-  const std::string what = scene.dic.spacing > 0 ? "must be" : "is 0: the default, 6 mean radii = " + number(spacing) +
-                                                                    " m, is not";
-  fail_key(scene, "dic.spacing",
-           what + " below the specimen's width and height (" + number(face) + " m): set a smaller dic.spacing");
+  if (scene.dic.spacing < face) return;
+  fail_key(scene, "dic.spacing", "must be below the specimen's width and height (" + number(face) + " m)");
 }
 
 // The membrane's facets must not be much finer than the particles: a particle holds at most
