@@ -136,6 +136,11 @@ if(FJDEM_BUILD_TESTS)
     target_compile_definitions(fjdem_tests PRIVATE FJDEM_SERIAL_REFERENCE="${FJDEM_SERIAL_REFERENCE}")
   endif()
   add_dependencies(fjdem_tests fjdem)
+  # Kills fjdem at a chosen write or rename (tests/apps/test_kill.cpp), through LD_PRELOAD.
+  add_library(fjdem_kill_shim SHARED tests/support/kill_shim.c)
+  target_link_libraries(fjdem_kill_shim PRIVATE ${CMAKE_DL_LIBS})
+  target_compile_definitions(fjdem_tests PRIVATE FJDEM_KILL_SHIM="$<TARGET_FILE:fjdem_kill_shim>")
+  add_dependencies(fjdem_tests fjdem_kill_shim)
   # The execution spaces of this Kokkos build, for the tests templated over them (tests/spaces.hpp).
   set(test_spaces)
   foreach(device ${Kokkos_DEVICES})

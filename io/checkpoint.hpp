@@ -89,6 +89,16 @@ void seal_checkpoint(const std::string& path);
 // The default checkpoint beside an output file: RUN.h5 -> RUN.ckpt.h5.
 std::string default_checkpoint_path(const std::string& output_path);
 
+// The output as it was at a checkpoint, beside the checkpoint: RUN.ckpt.h5 -> RUN.ckpt.output.h5.
+// A kill inside a flush can leave the output's own metadata torn past repair; a restart puts
+// this copy back in its place instead of trusting it (docs/checkpoint.md, Guarantees).
+std::string output_copy_path(const std::string& checkpoint_path);
+
+// Copies the file `from` to `to` so that a kill at any moment leaves either the old `to` or the
+// whole new one: written to TO.tmp, fsynced, renamed over `to`, the folder fsynced. Throws
+// RuntimeError naming the files when it cannot.
+void durable_copy(const std::string& from, const std::string& to);
+
 // ---- Signals ---------------------------------------------------------------------------------
 
 // SIGINT and SIGTERM only set a flag while this object lives (async-signal-safe); the time loops

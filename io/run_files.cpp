@@ -7,6 +7,7 @@
 #include <csignal>
 #include <cstdio>
 #include <filesystem>
+#include <vector>
 
 #include "core/errors.hpp"
 #include "io/checkpoint.hpp"
@@ -28,6 +29,44 @@ std::string default_checkpoint_path(const std::string& output_path) {
   fs::path p(output_path);
   p.replace_extension(".ckpt.h5");
   return p.string();
+}
+
+std::string output_copy_path(const std::string& checkpoint_path) {
+  std::string stem = checkpoint_path;
+  if (stem.size() > 3 && stem.compare(stem.size() - 3, 3, ".h5") == 0) stem.resize(stem.size() - 3);
+  return stem + ".output.h5";
+}
+
+void durable_copy(const std::string& from, const std::string& to) {
+  const std::string temporary = to + ".tmp";
+  auto fail = [&](const std::string& what) {
+    const std::string message = "cannot copy \"" + from + "\" to \"" + to + "\": " + what + ": " + system_message();
+    ::unlink(temporary.c_str());
+    throw RuntimeError(message);
+  };
+  const int in = ::open(from.c_str(), O_RDONLY);
+  if (in < 0) fail("cannot open the original");
+  const int out = ::open(temporary.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+  if (out < 0) {
+    ::close(in);
+    fail("cannot create the copy");
+  }
+  std::vector<char> buffer(1 << 20);
+  bool ok = true;
+  for (ssize_t n; ok && (n = ::read(in, buffer.data(), buffer.size())) != 0;) {
+    ok = n > 0;
+    for (ssize_t done = 0; ok && done < n;) {
+      const ssize_t written = ::write(out, buffer.data() + done, static_cast<size_t>(n - done));
+      ok = written > 0;
+      done += written;
+    }
+  }
+  ::close(in);
+  ok = ok && ::fsync(out) == 0;
+  ok = ::close(out) == 0 && ok;
+  if (!ok) fail("the copy failed");
+  if (std::rename(temporary.c_str(), to.c_str()) != 0) fail("cannot rename the copy into place");
+  detail::fsync_folder(to);
 }
 
 // ---- Signals ---------------------------------------------------------------------------------

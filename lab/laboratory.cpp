@@ -139,6 +139,21 @@ RestartPoint open_restart(const Scene& scene, const RunOptions& options, std::st
   return point;
 }
 
+// The output put back as it was at the checkpoint, from the copy beside it: whatever a kill left
+// in the output (torn metadata, a file marked open for writing) is not read.
+void restore_output(const RunOptions& options, const std::string& output) {
+  const std::string copy = output_copy_path(options.restart);
+  if (!std::filesystem::is_regular_file(copy)) return;  // a checkpoint without one: the output is cut back as it is
+  try {
+    durable_copy(copy, output);
+  } catch (const RuntimeError& e) {
+    throw InputError("--restart \"" + options.restart + "\": " + e.what());
+  }
+  if (!options.quiet)
+    std::fprintf(stderr, "fjdem: restart: the output \"%s\" is put back as it was at the checkpoint, from \"%s\"\n",
+                 output.c_str(), copy.c_str());
+}
+
 template <int Dim>
 RunSummary run_dimension(const Scene& scene, const RunOptions& options) {
   const auto wall_start = std::chrono::steady_clock::now();
@@ -154,7 +169,10 @@ RunSummary run_dimension(const Scene& scene, const RunOptions& options) {
   const bool restart = !options.restart.empty();
   if (!restart) check_scene(scene);  // a restart's scene is the one its run checked
   RestartPoint restart_point;
-  if (restart) restart_point = open_restart(scene, options, summary.output_file);
+  if (restart) {
+    restart_point = open_restart(scene, options, summary.output_file);
+    restore_output(options, summary.output_file);
+  }
   const CheckpointSchedule checkpoints = checkpoint_schedule(scene, summary.output_file);
   // The files are checked before any step: before packing, or once the specimen is read.
   const bool packs = !restart && scene.specimen.load_from.empty();

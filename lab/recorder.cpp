@@ -214,6 +214,9 @@ void Recorder<Dim>::write_checkpoint(const std::function<void(StateWriter&)>& sa
   const ProfilingRegion region(kOutputRegion);
   const auto begin = std::chrono::steady_clock::now();
   const auto sizes = out_->dataset_sizes();  // writes the rows so far: the file holds what is counted
+  // The output as counted, for a restart to put back: first, so that a kill before the checkpoint
+  // is renamed leaves a copy holding at least what the older checkpoint counts.
+  durable_copy(out_->path(), output_copy_path(checkpoints_.path));
   CheckpointWriter w(checkpoints_.path);
   {
     namespace fs = std::filesystem;
