@@ -81,7 +81,8 @@ std::pair<double, double> estimated_bytes(const Scene& scene, const RunOptions& 
 }
 
 // Before any step runs: the output and the checkpoint can be created where they go, and there
-// is room for them (a checkpoint needs twice its size while the new one replaces the old).
+// is room for them (a checkpoint and its copy of the output need twice their size while the new
+// ones replace the old).
 template <int Dim>
 void check_run_files(const Scene& scene, const RunOptions& options, const std::string& output,
                      std::size_t particles, bool restart) {
@@ -89,7 +90,8 @@ void check_run_files(const Scene& scene, const RunOptions& options, const std::s
   const std::string key = options.output.empty() ? "output.file" : "--output";
   check_writable(key, output, restart ? 0 : static_cast<std::uint64_t>(output_bytes));
   if (!options.pack_only)
-    check_writable("checkpoint.file", checkpoint_path(scene, output), static_cast<std::uint64_t>(2.0 * checkpoint_bytes));
+    check_writable("checkpoint.file", checkpoint_path(scene, output),
+                   static_cast<std::uint64_t>(2.0 * (checkpoint_bytes + output_bytes)));
 }
 
 // The checkpoint a run goes on from, checked against the scene; sets the output to append to.
