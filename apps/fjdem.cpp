@@ -37,15 +37,16 @@ std::string names_of(const std::vector<std::string>& names) {
 // A parse error as one line that names the word at fault and what is allowed there, not CLI11's
 // generic text: an unknown command, an unknown option of the command, or what CLI11 says.
 std::string command_line_error(CLI::App& app, const CLI::ParseError& e, int argc, char** argv) {
-  std::vector<std::string> commands;
-  for (const CLI::App* c : app.get_subcommands([](const CLI::App*) { return true; })) commands.push_back(c->get_name());
   int first = 1;
   while (first < argc && argv[first][0] == '-') ++first;  // --version, --help come before a command
-  if (first >= argc) return "no command; allowed: " + names_of(commands) + " (fjdem --help)";
-  const std::string word = argv[first];
+  const std::string word = first < argc ? argv[first] : "";
+  std::vector<std::string> commands;
   CLI::App* command = nullptr;
-  for (CLI::App* c : app.get_subcommands([](CLI::App*) { return true; }))
+  for (CLI::App* c : app.get_subcommands([](CLI::App*) { return true; })) {
+    commands.push_back(c->get_name());
     if (c->get_name() == word) command = c;
+  }
+  if (word.empty()) return "no command; allowed: " + names_of(commands) + " (fjdem --help)";
   if (!command) return "unknown command \"" + word + "\"; allowed: " + names_of(commands);
   std::vector<std::string> options;
   for (const CLI::Option* o : command->get_options())

@@ -184,8 +184,7 @@ class Calibration {
       setup_.small_specimen = given(spec_.small_specimen);
     } else if (spec_.small_width > 0) {
       setup_.small_specimen = runs_dir_ + "/small_specimen.h5";
-      packs.push_back(pack_job(setup_.small_specimen, {"specimen.width=" + real_text(spec_.small_width),
-                                                       "specimen.height=" + real_text(spec_.small_height)}));
+      packs.push_back(pack_job(setup_.small_specimen, small_size()));
     }
     for (const std::string& f : {setup_.full_specimen, setup_.small_specimen}) {
       if (f.empty() || std::any_of(packs.begin(), packs.end(), [&](const Job& j) { return j.args[3] == f; })) continue;
@@ -193,16 +192,17 @@ class Calibration {
         throw InputError(spec_.source_name + ": specimen file " + f + " does not exist (make one with fjdem pack)");
       read_specimen(f, spec_.source_name + ": specimen file");
     }
-    if (spec_.small_width > 0 && spec_.small_specimen.empty())
-      check_scene(load_scene(setup_.scene_path, small_overrides()));
+    if (spec_.small_width > 0 && spec_.small_specimen.empty()) {
+      std::vector<std::string> overrides = spec_.scene_overrides;
+      for (const auto& o : small_size()) overrides.push_back(o);
+      check_scene(load_scene(setup_.scene_path, overrides));
+    }
     return packs;
   }
 
-  std::vector<std::string> small_overrides() const {
-    std::vector<std::string> overrides = spec_.scene_overrides;
-    overrides.push_back("specimen.width=" + real_text(spec_.small_width));
-    overrides.push_back("specimen.height=" + real_text(spec_.small_height));
-    return overrides;
+  // The overrides that make the base scene's specimen the small one.
+  std::vector<std::string> small_size() const {
+    return {"specimen.width=" + real_text(spec_.small_width), "specimen.height=" + real_text(spec_.small_height)};
   }
 
   // Packs what is missing (once, both at the same time) and counts particles along the axis.

@@ -548,27 +548,15 @@ Scene with_override(const Scene& scene, const std::string& override_text, const 
 
 void fail_key(const Scene& scene, const std::string& key, const std::string& message, const std::string& other) {
   Scene copy = scene;  // the key table's accessors take a mutable Scene
-  auto given_text = [&](const std::string& name, std::string& where, std::string& value) {
-    auto it = scene.given.find(name);
-    if (it != scene.given.end()) {
-      where = it->second.where;
-      value = it->second.text;
-    } else {
-      where = "default";
-      value = value_text(key_named(name), copy);
-    }
-  };
-  std::string where, value;
-  given_text(key, where, value);
-  if (where == "default") {
-    where = scene.source_name;
-    value += " (default)";
-  }
+  const auto given = scene.given.find(key);
+  const bool is_default = given == scene.given.end();
+  const std::string where = is_default ? scene.source_name : given->second.where;
+  const std::string value = is_default ? value_text(key_named(key), copy) + " (default)" : given->second.text;
   std::string text = message;
   if (!other.empty()) {
-    std::string other_where, other_value;
-    given_text(other, other_where, other_value);
-    text += " (" + other + " = " + value_text(key_named(other), copy) + ", " + other_where + ")";
+    const auto other_given = scene.given.find(other);
+    text += " (" + other + " = " + value_text(key_named(other), copy) + ", " +
+            (other_given == scene.given.end() ? std::string("default") : other_given->second.where) + ")";
   }
   throw InputError(value_message(where, key, value, text));
 }
