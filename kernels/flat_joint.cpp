@@ -44,7 +44,7 @@ void compute_contacts_with_joints(const Particles<Dim>& p, const ContactStore<Di
     if (joints.is_joint(c)) {
       Vec<Dim> t1 = Vec<Dim>::zero();
       if constexpr (Dim == 3) t1 = Vec<3>{{joints.frame(c, 0), joints.frame(c, 1), joints.frame(c, 2)}};
-      const ElementAccess<Dim> elem{joints, cracks, c, a, b, step, time};
+      const ElementAccess<Dim> elem(joints, cracks, c, a, b, step, time);
       const auto out = flat_joint_step<Dim>(fj, table, xa, wa, radius(a), xb, wb, radius(b), g, dt, t1, elem);
       if constexpr (Dim == 3)
         for (int k = 0; k < 3; ++k) joints.frame(c, k) = t1[k];

@@ -14,6 +14,7 @@
 // the pair's mean rotation, t2 = n x t1), so a rigid rotation leaves them unchanged.
 #pragma once
 #include <Kokkos_Core.hpp>
+#include <type_traits>
 
 #include "core/compat.hpp"
 #include "core/contacts.hpp"
@@ -218,7 +219,7 @@ KOKKOS_INLINE_FUNCTION double frictional_element(double kn_area, double gap, dou
 // o1 fs0) n to the moment. So each element costs a few multiply-adds; the vectors are formed once
 // per joint. 2D is the same with t1 = t = z x n and o1 = 0 (n x dtheta along -t: -dtheta).
 template <int Dim, class Elements>
-KOKKOS_INLINE_FUNCTION JointStep<Dim> flat_joint_step(const FlatJointLaw& law, const ElementTable& table,
+KOKKOS_FORCEINLINE_FUNCTION JointStep<Dim> flat_joint_step(const FlatJointLaw& law, const ElementTable& table,
                                                       const Vec<Dim>& xa, const Spin<Dim>& wa, double ra,
                                                       const Vec<Dim>& xb, const Spin<Dim>& wb, double rb,
                                                       const PairGeometry<Dim>& g, double dt, Vec<Dim>& t1,
@@ -370,18 +371,33 @@ KOKKOS_INLINE_FUNCTION JointStep<Dim> flat_joint_step(const FlatJointLaw& law, c
 
 namespace fjdem {
 
-// Element arrays of contact c, and the crack buffer, as flat_joint_step wants them.
+// Element arrays of contact c, and the crack buffer, as flat_joint_step wants them: pointers to
+// the contact's first element, so that the element loop reads no View metadata. Element e is
+// `stride` entries further on (1 with the host's LayoutRight, known when compiling; the contact
+// count with a GPU's LayoutLeft, where neighbouring threads then read neighbouring words).
 template <int Dim>
 struct ElementAccess {
-  const FlatJointStore<Dim>& j;  // references to the kernel's Views: nothing is copied per contact
-  const CrackBuffer<Dim>& cracks;
-  int c, a, b;
+  using Layout = typename Kokkos::View<double**>::array_layout;
+  static constexpr bool kContiguous = std::is_same_v<Layout, Kokkos::LayoutRight>;
+  int* state_;
+  double *gap_, *normal_, *shear_;
+  size_t stride_;
+  const CrackBuffer<Dim>& cracks;  // a reference to the kernel's copy: nothing is copied per contact
+  int a, b;
   long step;
   double time;
-  KOKKOS_INLINE_FUNCTION int& state(int e) const { return j.state(c, e); }
-  KOKKOS_INLINE_FUNCTION double& gap(int e) const { return j.gap(c, e); }
-  KOKKOS_INLINE_FUNCTION double& normal(int e) const { return j.normal_force(c, e); }
-  KOKKOS_INLINE_FUNCTION double& shear(int e, int k) const { return j.shear_force(c, e * (Dim - 1) + k); }
+  KOKKOS_INLINE_FUNCTION ElementAccess(const FlatJointStore<Dim>& j, const CrackBuffer<Dim>& cracks, int c, int a,
+                                       int b, long step, double time)
+      : state_(&j.state(c, 0)), gap_(&j.gap(c, 0)), normal_(&j.normal_force(c, 0)), shear_(&j.shear_force(c, 0)),
+        stride_(j.gap.stride(1)), cracks(cracks), a(a), b(b), step(step), time(time) {}
+  KOKKOS_FORCEINLINE_FUNCTION size_t at(int e) const {
+    if constexpr (kContiguous) return static_cast<size_t>(e);
+    else return static_cast<size_t>(e) * stride_;
+  }
+  KOKKOS_FORCEINLINE_FUNCTION int& state(int e) const { return state_[at(e)]; }
+  KOKKOS_FORCEINLINE_FUNCTION double& gap(int e) const { return gap_[at(e)]; }
+  KOKKOS_FORCEINLINE_FUNCTION double& normal(int e) const { return normal_[at(e)]; }
+  KOKKOS_FORCEINLINE_FUNCTION double& shear(int e, int k) const { return shear_[at(e * (Dim - 1) + k)]; }
   KOKKOS_INLINE_FUNCTION void on_crack(int e, int type, const Vec<Dim>& position) const {
     const int slot = Kokkos::atomic_fetch_add(&cracks.count(), 1);
     if (slot >= cracks.capacity) return;  // the host sees count > capacity and stops the run

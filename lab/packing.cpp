@@ -1,6 +1,9 @@
 #include "lab/packing.hpp"
 
+#include <algorithm>
 #include <cmath>
+#include <cstdint>
+#include <numeric>
 #include <random>
 
 #include "io/checkpoint.hpp"
@@ -55,6 +58,51 @@ std::vector<double> draw_radii(const Scene& scene) {
   const double scale = std::pow(target / solid, 1.0 / scene.dimension);
   for (double& r : radii) r *= scale;
   return radii;
+}
+
+namespace {
+
+// The bits of `v` (below 2^21) spread out to every third bit (3D), or every second (2D, below 2^31).
+std::uint64_t spread_bits(std::uint64_t v, int dimension) {
+  std::uint64_t out = 0;
+  const int bits = dimension == 3 ? 21 : 31;
+  for (int b = 0; b < bits; ++b) out |= ((v >> b) & 1ULL) << (dimension * b);
+  return out;
+}
+
+}  // namespace
+
+void sort_along_space_filling_curve(SpecimenData& specimen) {
+  const int dim = specimen.dimension;
+  const size_t n = specimen.count();
+  if (n < 2) return;
+  double lo[3], hi[3];
+  for (int k = 0; k < dim; ++k) {
+    lo[k] = hi[k] = specimen.x[k];
+    for (size_t i = 1; i < n; ++i) {
+      lo[k] = std::min(lo[k], specimen.x[i * dim + k]);
+      hi[k] = std::max(hi[k], specimen.x[i * dim + k]);
+    }
+  }
+  // One cell size for every axis, so that the curve's cells are cubes.
+  double extent = 0.0;
+  for (int k = 0; k < dim; ++k) extent = std::max(extent, hi[k] - lo[k]);
+  const double cells = dim == 3 ? 2097151.0 : 2147483647.0;  // 2^21 - 1, 2^31 - 1
+  const double scale = extent > 0.0 ? cells / extent : 0.0;
+  std::vector<std::uint64_t> code(n, 0);
+  for (size_t i = 0; i < n; ++i)
+    for (int k = 0; k < dim; ++k)
+      code[i] |= spread_bits(static_cast<std::uint64_t>((specimen.x[i * dim + k] - lo[k]) * scale), dim) << k;
+  std::vector<size_t> order(n);
+  std::iota(order.begin(), order.end(), size_t{0});
+  std::stable_sort(order.begin(), order.end(), [&](size_t a, size_t b) { return code[a] < code[b]; });
+  std::vector<double> x(n * dim), radius(n);
+  for (size_t i = 0; i < n; ++i) {
+    radius[i] = specimen.radius[order[i]];
+    for (int k = 0; k < dim; ++k) x[i * dim + k] = specimen.x[order[i] * dim + k];
+  }
+  specimen.x = std::move(x);
+  specimen.radius = std::move(radius);
 }
 
 template <int Dim>
@@ -185,6 +233,10 @@ SpecimenData pack_specimen(const Scene& scene, Progress& progress) {
     kept.floaters_removed = n - static_cast<int>(kept.count());
     packed = kept;
   }
+
+  // Packing leaves the particles in their random insertion order, which scatters neighbours
+  // through memory; the test runs on them in curve order.
+  sort_along_space_filling_curve(packed);
 
   const auto measure = measure_specimen<Dim>(sim.walls(), sim.wall_loads());
   double solid = 0.0;

@@ -1,7 +1,11 @@
 #include <catch2/catch.hpp>
 
+#include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstring>
+#include <random>
+#include <vector>
 
 #include "lab/packing.hpp"
 #include "io/scene.hpp"
@@ -138,4 +142,58 @@ TEST_CASE("radii are drawn uniformly in [Rmin, Rmax] with the scene's ratio and 
   CHECK(lo >= 0.999 * r_min);
   CHECK(hi <= 1.001 * s.specimen.radius_ratio * r_min);
   CHECK(hi / lo == Approx(s.specimen.radius_ratio).epsilon(0.01));
+}
+
+TEST_CASE("sorting along the space-filling curve permutes the particles, keeps each centre with its radius and "
+          "brings neighbours together in memory", "[packing]") {
+  // Random centres in a cube of side 1 and radii that name their centre (r = x0 / 1000), in the
+  // random order packing inserts them.
+  SpecimenData sp;
+  sp.dimension = 3;
+  const int n = 4096;
+  std::mt19937_64 rng(3);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  for (int i = 0; i < n; ++i) {
+    for (int k = 0; k < 3; ++k) sp.x.push_back(u(rng));
+    sp.radius.push_back(sp.x[3 * i] / 1000.0);
+  }
+  // Mean index distance between each particle and its nearest neighbour.
+  const auto neighbour_index_distance = [n](const SpecimenData& s) {
+    double total = 0.0;
+    for (int i = 0; i < n; ++i) {
+      double best = 1e300;
+      int nearest = i;
+      for (int j = 0; j < n; ++j) {
+        if (j == i) continue;
+        double d2 = 0.0;
+        for (int k = 0; k < 3; ++k) d2 += (s.x[3 * i + k] - s.x[3 * j + k]) * (s.x[3 * i + k] - s.x[3 * j + k]);
+        if (d2 < best) best = d2, nearest = j;
+      }
+      total += std::abs(nearest - i);
+    }
+    return total / n;
+  };
+  SpecimenData sorted = sp;
+  sort_along_space_filling_curve(sorted);
+  REQUIRE(sorted.count() == sp.count());
+  // The same pairs (centre, radius), each once.
+  std::vector<std::array<double, 4>> before, after;
+  for (int i = 0; i < n; ++i) {
+    before.push_back({sp.x[3 * i], sp.x[3 * i + 1], sp.x[3 * i + 2], sp.radius[i]});
+    after.push_back({sorted.x[3 * i], sorted.x[3 * i + 1], sorted.x[3 * i + 2], sorted.radius[i]});
+    CHECK(sorted.radius[i] == sorted.x[3 * i] / 1000.0);
+  }
+  std::sort(before.begin(), before.end());
+  std::sort(after.begin(), after.end());
+  CHECK(before == after);
+  // In random order a nearest neighbour is n / 3 entries away on average; along the curve most
+  // are in the same or the next few cells of the curve.
+  const double random_distance = neighbour_index_distance(sp), curve_distance = neighbour_index_distance(sorted);
+  INFO("mean index distance to the nearest neighbour: random " << random_distance << ", curve " << curve_distance);
+  CHECK(random_distance > 0.25 * n);
+  CHECK(curve_distance < 0.05 * n);
+  // Sorting again changes nothing: the order depends only on the positions.
+  SpecimenData again = sorted;
+  sort_along_space_filling_curve(again);
+  CHECK(again.x == sorted.x);
 }
