@@ -10,10 +10,16 @@ endif()
 option(FJDEM_ENABLE_CUDA "Build the kernels for a CUDA-enabled Kokkos (set CMAKE_CXX_COMPILER to its nvcc_wrapper)" OFF)
 option(FJDEM_BUILD_TESTS "Build the Catch2 test suite" ON)
 option(FJDEM_BUILD_BENCH "Build the benchmark programs" ON)
+option(FJDEM_NATIVE "Compile for this machine's vector unit (-march=native): faster here, not portable" OFF)
 set(FJDEM_SERIAL_REFERENCE "" CACHE FILEPATH
     "A Serial-backend fjdem; the tests then check that this build gives the same cracks")
 
 find_package(Kokkos REQUIRED)
+if(FJDEM_NATIVE)
+  # Every fjdem kernel is compiled here, so fjdem's flags decide their instruction set (Kokkos's
+  # own library holds no kernel of ours).
+  add_compile_options($<$<COMPILE_LANGUAGE:CXX>:-march=native>)
+endif()
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(HDF5 REQUIRED COMPONENTS C)
 find_package(CLI11 REQUIRED)

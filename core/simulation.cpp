@@ -188,6 +188,7 @@ void Simulation<Dim>::evaluate_forces(double dt) {
   if (config_.flat_joints) {
     compute_contacts_with_joints(particles_, contacts_, joints_, cracks_, config_.joint_law, config_.law, dt,
                                  step_ + (dt > 0.0 ? 1 : 0), time_ + dt, tallies_.joint_lost);
+    joint_energies_current_ = false;
   } else {
     compute_linear_contacts(particles_, contacts_, config_.law, dt, tallies_.linear_lost);
   }
@@ -264,6 +265,13 @@ void Simulation<Dim>::tally_step(double dt) {
     energy(T::kDamping) -= kick0();
     energy(T::kDamping) -= kick1();
   });
+}
+
+template <int Dim>
+void Simulation<Dim>::refresh_joint_energies() const {
+  if (joint_energies_current_) return;
+  store_joint_energies(particles_, contacts_, joints_, config_.joint_law);
+  joint_energies_current_ = true;
 }
 
 template <int Dim>

@@ -239,6 +239,8 @@ class Simulation {
   // Host copies of the device tallies, made when something asks for them.
   void sync_energy() const;
   void sync_loads() const;
+  // The joints' elastic energies into contacts_.elastic_energy, if the forces changed since.
+  void refresh_joint_energies() const;
   int wall_slots() const { return walls_.count + (membrane_ ? 1 : 0); }
   void evaluate_forces(double dt);
   void after_rebuild();
@@ -290,6 +292,7 @@ class Simulation {
   CrackBuffer<Dim> cracks_;
   std::optional<AcousticEmission<Dim>> ae_;  // only when config_.acoustic_emission
   bool cracks_since_ae_ = false;              // elements broke since the last AE update
+  mutable bool joint_energies_current_ = true;  // contacts_.elastic_energy holds the joints' energies
   mutable EnergyBalance energy_;
   double dt_ = 0, critical_dt_ = 0, time_ = 0;
   long step_ = 0;

@@ -105,6 +105,7 @@ void Simulation<Dim>::launch_checks(bool energy_balance) const {
     }, Fastest(sums_.fastest));
   }
   if (energy_balance) {
+    refresh_joint_energies();
     auto stored = contacts_.elastic_energy;
     Kokkos::parallel_reduce("elastic_energy", contacts_.count, KOKKOS_LAMBDA(int c, double& s) { s += stored(c); },
                             sums_.elastic);

@@ -44,6 +44,7 @@ EnergyBalance Simulation<Dim>::energy() const {
   sync_loads();
   EnergyBalance e = energy_;
   e.kinetic = kinetic_energy(particles_);
+  refresh_joint_energies();
   auto stored = contacts_.elastic_energy;
   double elastic = 0.0;
   reduce_to_host("elastic_energy", contacts_.count, KOKKOS_LAMBDA(int c, double& s) { s += stored(c); }, elastic);

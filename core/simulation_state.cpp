@@ -66,6 +66,7 @@ template <int Dim>
 void Simulation<Dim>::save_state(StateWriter& w) const {
   sync_energy();
   sync_loads();
+  refresh_joint_energies();  // the checkpoint holds every contact's energy
   w.value("dimension", Dim);
   w.value("step", step_);
   w.value("time", time_);

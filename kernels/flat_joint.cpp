@@ -37,11 +37,25 @@ void compute_contacts_with_joints(const Particles<Dim>& p, const ContactStore<Di
   Kokkos::parallel_reduce("flat_joint_contacts", s.count, KOKKOS_LAMBDA(int c, DissipationSums& lost) {
     const int a = first(c), b = second(c);
     const Vec<Dim> xa = load<Dim>(x, a), xb = load<Dim>(x, b);
+    const bool joint = joints.is_joint(c);
+    if (!joint) {
+      // Most listed pairs that are not joints are apart with no shear spring: nothing acts
+      // (linear_contact_law's own shortcut), so neither velocities nor the contact point are needed.
+      const Vec<Dim> fs = load<Dim>(shear, c);
+      if (dot(fs, fs) == 0.0 && norm(xb - xa) - radius(a) - radius(b) >= 0.0) {
+        store<Dim>(force, c, Vec<Dim>::zero());
+        store<kSpinDim<Dim>>(m_first, c, Spin<Dim>::zero());
+        store<kSpinDim<Dim>>(m_second, c, Spin<Dim>::zero());
+        energy(c) = 0.0;
+        touching(c) = 0;
+        return;
+      }
+    }
     const Spin<Dim> wa = load<kSpinDim<Dim>>(omega, a), wb = load<kSpinDim<Dim>>(omega, b);
     const auto g = pair_geometry<Dim>(xa, load<Dim>(v, a), wa, radius(a), xb, load<Dim>(v, b), wb, radius(b));
     Vec<Dim> f_b;
     Spin<Dim> m_a, m_b;
-    if (joints.is_joint(c)) {
+    if (joint) {
       Vec<Dim> t1 = Vec<Dim>::zero();
       if constexpr (Dim == 3) t1 = Vec<3>{{joints.frame(c, 0), joints.frame(c, 1), joints.frame(c, 2)}};
       const ElementAccess<Dim> elem(joints, cracks, c, a, b, step, time);
@@ -51,7 +65,7 @@ void compute_contacts_with_joints(const Particles<Dim>& p, const ContactStore<Di
       f_b = out.force_on_b;
       m_a = out.moment_on_a;
       m_b = out.moment_on_b;
-      energy(c) = out.elastic_energy;
+      if (out.separated) energy(c) = 0.0;  // a joint's own energy: store_joint_energies
       touching(c) = out.touching ? 1 : 0;
       lost += out.lost;
       if (out.separated) joints.is_joint(c) = 0;  // spec: a fully broken, open joint is deleted
@@ -76,6 +90,23 @@ void compute_contacts_with_joints(const Particles<Dim>& p, const ContactStore<Di
   }, Kokkos::Sum<DissipationSums, Kokkos::DefaultExecutionSpace::memory_space>(total));
 }
 
+template <int Dim>
+void store_joint_energies(const Particles<Dim>& p, const ContactStore<Dim>& s, const FlatJointStore<Dim>& joints,
+                          const FlatJointLaw& fj) {
+  auto radius = p.radius; auto first = s.first; auto second = s.second; auto energy = s.elastic_energy;
+  const ElementTable table = element_table(fj);
+  const CrackBuffer<Dim> no_cracks;  // not written: the energy only reads the elements
+  Kokkos::parallel_for("joint_energies", s.count, KOKKOS_LAMBDA(int c) {
+    if (!joints.is_joint(c)) return;
+    const ElementAccess<Dim> elem(joints, no_cracks, c, first(c), second(c), 0, 0.0);
+    energy(c) = joint_elastic_energy<Dim>(fj, table, radius(first(c)), radius(second(c)), elem);
+  });
+}
+
+template void store_joint_energies<2>(const Particles<2>&, const ContactStore<2>&, const FlatJointStore<2>&,
+                                      const FlatJointLaw&);
+template void store_joint_energies<3>(const Particles<3>&, const ContactStore<3>&, const FlatJointStore<3>&,
+                                      const FlatJointLaw&);
 template void remap_flat_joints<2>(FlatJointStore<2>& j, const Kokkos::View<int*>& previous);
 template void remap_flat_joints<3>(FlatJointStore<3>& j, const Kokkos::View<int*>& previous);
 template FlatJointStore<2> allocate_flat_joints<2>(int contacts, int elements);

@@ -148,7 +148,8 @@ struct CrackBuffer {
   Kokkos::View<double* [Dim]> position; // element centroid, m
   Kokkos::View<int* [3]> where;         // first particle, second particle, element
   int capacity = 0;
-  explicit CrackBuffer(int cap = 0)
+  CrackBuffer() = default;  // none: for simulations without joints, and kernels that record no crack
+  explicit CrackBuffer(int cap)
       : count("crack_count"), step("crack_step", cap), time("crack_time", cap), type("crack_type", cap),
         position("crack_position", cap), where("crack_where", cap), capacity(cap) {}
 };
@@ -173,7 +174,7 @@ KOKKOS_INLINE_FUNCTION void joint_frame(const Vec<Dim>& n, Vec<Dim>& t1, Vec<Dim
       t1 = compat::fabs(n[0]) < 0.9 ? Vec<3>{{1, 0, 0}} : Vec<3>{{0, 1, 0}};
       t1 -= dot(t1, n) * n;
     }
-    t1 = (1.0 / norm(t1)) * t1;
+    t1 = (1.0 / (len < 1e-12 ? norm(t1) : len)) * t1;  // len is norm(t1) unless replaced
     t2 = cross(n, t1);
   }
 }
@@ -184,7 +185,6 @@ template <int Dim>
 struct JointStep {
   Vec<Dim> force_on_b = Vec<Dim>::zero();
   Spin<Dim> moment_on_a = Spin<Dim>::zero(), moment_on_b = Spin<Dim>::zero();
-  double elastic_energy = 0.0;
   DissipationSums lost;
   bool touching = false;
   bool separated = false;  // every element unbonded, and open or the surfaces apart (deletion)
@@ -207,6 +207,30 @@ KOKKOS_INLINE_FUNCTION double frictional_element(double kn_area, double gap, dou
     fs[0] *= scale;
     fs[1] *= scale;
   }
+  return fn;
+}
+
+// A bonded element whose force passed its strength this step: it breaks (tension: its forces
+// drop to zero; shear: it becomes frictional), the energy its springs give up is booked as
+// breakage, and a crack is recorded at its centroid (the joint's point plus `offset`). Returns
+// its normal force.
+template <int Dim, class Elements>
+KOKKOS_INLINE_FUNCTION double break_element(const FlatJointLaw& law, const Elements& elem, int e, int crack,
+                                            double kn_area, double gap, double fs_sq, double fs[2], double inverse_kn,
+                                            double inverse_ks, double inverse_area, const Vec<Dim>& point,
+                                            const Vec<Dim>& offset, DissipationSums& lost) {
+  double fn = kn_area * gap;
+  const double before = spring_energy(fn, fs, inverse_kn, inverse_ks, inverse_area);
+  if (crack == kTensionCrack) {
+    fn = 0.0;
+    fs[0] = fs[1] = 0.0;
+  } else {
+    fn = frictional_element(kn_area, gap, law.friction, fs_sq, fs);
+  }
+  elem.state(e) = kUnbonded;
+  lost.v[kBreakageLoss] += before - spring_energy(fn, fs, inverse_kn, inverse_ks, inverse_area);
+  lost.v[kCracksFormed] += 1.0;
+  elem.on_crack(e, crack, point + offset);
   return fn;
 }
 
@@ -277,72 +301,68 @@ KOKKOS_FORCEINLINE_FUNCTION JointStep<Dim> flat_joint_step(const FlatJointLaw& l
   }
 
   // Sums over the elements, in the joint frame: force (along n, t1, t2) and moment (t1, t2, n).
+  // 2D has no t2 component (fs[1] would stay +0): it is left out, which changes no bit.
   double force_n = 0.0, force_t[2] = {0.0, 0.0}, moment_frame[3] = {0.0, 0.0, 0.0};
   bool all_open = true, all_unbonded = true;
-  for (int e = 0, ring = 0, sector = 0; e < count; ++e) {
-    const UnitElement u = unit_element<Dim>(table, e, ring, sector);
-    if (++sector == law.sectors) {
-      sector = 0;
-      ++ring;
-    }
-    const double area = u.area * area_scale, inverse_area = u.inverse_area * inverse_area_scale;
-    const double o0 = u.offset[0] * rbar, o1 = u.offset[1] * rbar;
-    const double gap = elem.gap(e) + du_n + o0 * bend[0] + o1 * bend[1];
-    elem.gap(e) = gap;
+  const int rings = Dim == 2 ? 1 : law.rings, sectors = Dim == 2 ? count : law.sectors;
+  for (int ring = 0, e = 0; ring < rings; ++ring) {
+    for (int sector = 0; sector < sectors; ++sector, ++e) {
+      const UnitElement u = unit_element<Dim>(table, e, ring, sector);
+      const double area = u.area * area_scale, inverse_area = u.inverse_area * inverse_area_scale;
+      const double o0 = u.offset[0] * rbar, o1 = Dim == 3 ? u.offset[1] * rbar : 0.0;
+      const double gap = elem.gap(e) + du_n + o0 * bend[0] + o1 * bend[1];
+      elem.gap(e) = gap;
 
-    // Shear force in the frame: components along t1 (and t2).
-    const double step_local[2] = {du_t[0] - twist * o1, du_t[1] + twist * o0};
-    const double fs_start[2] = {elem.shear(e, 0), Dim == 3 ? elem.shear(e, 1) : 0.0};
-    double fs[2] = {fs_start[0] - ks * area * step_local[0], fs_start[1] - ks * area * step_local[1]};
-    const double fs_sq = fs[0] * fs[0] + fs[1] * fs[1];
-
-    bool bonded = elem.state(e) == kBonded;
-    double fn;
-    if (bonded) {
-      fn = kn * area * gap;
-      // Strength as forces on the element: tension first (spec), then Mohr-Coulomb |fs| > (c - sigma tan phi_b) A.
-      const double shear_limit = (law.cohesion - fn * inverse_area * law.tan_friction_angle) * area;
-      const int crack = fn > law.tensile_strength * area                             ? kTensionCrack
-                        : (shear_limit < 0.0 || fs_sq > shear_limit * shear_limit) ? kShearCrack
-                                                                                    : 0;
-      if (crack) {
-        const double before = spring_energy(fn, fs, inverse_kn, inverse_ks, inverse_area);
-        if (crack == kTensionCrack) {
-          fn = 0.0;
-          fs[0] = fs[1] = 0.0;
-        } else {
-          fn = frictional_element(kn * area, gap, law.friction, fs_sq, fs);
-        }
-        bonded = false;
-        elem.state(e) = kUnbonded;
-        out.lost.v[kBreakageLoss] += before - spring_energy(fn, fs, inverse_kn, inverse_ks, inverse_area);
-        out.lost.v[kCracksFormed] += 1.0;
-        Vec<Dim> re = o0 * t1;
-        if constexpr (Dim == 3) re += o1 * t2;
-        elem.on_crack(e, crack, g.point + re);
+      // Shear force in the frame: components along t1 (and t2). Without twist the step is du_t.
+      double step_local[2] = {du_t[0], du_t[1]};
+      if (law.twist) {
+        step_local[0] -= twist * o1;
+        step_local[1] += twist * o0;
       }
-    } else {
-      fn = frictional_element(kn * area, gap, law.friction, fs_sq, fs);
-      // Slip loss: work done on the element's shear spring minus the change of its energy.
-      const double work_in = -0.5 * ((fs_start[0] + fs[0]) * step_local[0] + (fs_start[1] + fs[1]) * step_local[1]);
-      const double stored_change = 0.5 * ((fs[0] * fs[0] + fs[1] * fs[1]) - (fs_start[0] * fs_start[0] + fs_start[1] * fs_start[1])) *
-                                   inverse_ks * inverse_area;
-      out.lost.v[kSlipLoss] += work_in - stored_change;
-    }
-    elem.normal(e) = fn;
-    elem.shear(e, 0) = fs[0];
-    if constexpr (Dim == 3) elem.shear(e, 1) = fs[1];
+      const double ks_area = ks * area, kn_area = kn * area;
+      const double fs_start[2] = {elem.shear(e, 0), Dim == 3 ? elem.shear(e, 1) : 0.0};
+      double fs[2] = {fs_start[0] - ks_area * step_local[0], Dim == 3 ? fs_start[1] - ks_area * step_local[1] : 0.0};
+      const double fs_sq = Dim == 3 ? fs[0] * fs[0] + fs[1] * fs[1] : fs[0] * fs[0];
 
-    force_n -= fn;
-    force_t[0] += fs[0];
-    force_t[1] += fs[1];
-    moment_frame[0] -= o1 * fn;
-    moment_frame[1] += o0 * fn;
-    moment_frame[2] += o0 * fs[1] - o1 * fs[0];
-    out.elastic_energy += spring_energy(fn, fs, inverse_kn, inverse_ks, inverse_area);
-    if (bonded || fn < 0.0) out.touching = true;
-    if (bonded || gap <= 0.0) all_open = false;
-    if (bonded) all_unbonded = false;
+      bool bonded = elem.state(e) == kBonded;
+      double fn;
+      if (bonded) {
+        fn = kn_area * gap;
+        // Strength as forces on the element: tension first (spec), then Mohr-Coulomb |fs| > (c - sigma tan phi_b) A.
+        const double shear_limit = (law.cohesion - fn * inverse_area * law.tan_friction_angle) * area;
+        const int crack = fn > law.tensile_strength * area                             ? kTensionCrack
+                          : (shear_limit < 0.0 || fs_sq > shear_limit * shear_limit) ? kShearCrack
+                                                                                      : 0;
+        if (crack) {
+          // Rare (each element breaks once): out of the way of the loop.
+          fn = break_element<Dim>(law, elem, e, crack, kn_area, gap, fs_sq, fs, inverse_kn, inverse_ks, inverse_area,
+                                  g.point, o0 * t1 + o1 * t2, out.lost);
+          bonded = false;
+        }
+      } else {
+        fn = frictional_element(kn_area, gap, law.friction, fs_sq, fs);
+        // Slip loss: work done on the element's shear spring minus the change of its energy.
+        const double work_in = -0.5 * ((fs_start[0] + fs[0]) * step_local[0] + (fs_start[1] + fs[1]) * step_local[1]);
+        const double stored_change = 0.5 * ((fs[0] * fs[0] + fs[1] * fs[1]) - (fs_start[0] * fs_start[0] + fs_start[1] * fs_start[1])) *
+                                     inverse_ks * inverse_area;
+        out.lost.v[kSlipLoss] += work_in - stored_change;
+      }
+      elem.normal(e) = fn;
+      elem.shear(e, 0) = fs[0];
+      if constexpr (Dim == 3) elem.shear(e, 1) = fs[1];
+
+      force_n -= fn;
+      force_t[0] += fs[0];
+      if constexpr (Dim == 3) {
+        force_t[1] += fs[1];
+        moment_frame[0] -= o1 * fn;
+        moment_frame[2] += o0 * fs[1] - o1 * fs[0];
+      }
+      moment_frame[1] += o0 * fn;
+      if (bonded || fn < 0.0) out.touching = true;
+      if (bonded || gap <= 0.0) all_open = false;
+      if (bonded) all_unbonded = false;
+    }
   }
   Spin<Dim> element_moment;  // sum of re x f_e, on b
   if constexpr (Dim == 3) {
@@ -356,6 +376,28 @@ KOKKOS_FORCEINLINE_FUNCTION JointStep<Dim> flat_joint_step(const FlatJointLaw& l
   out.moment_on_a = cross(g.point - xa, -out.force_on_b) - element_moment;
   out.separated = all_unbonded && g.gap > 0.0 && all_open;
   return out;
+}
+
+// Elastic energy held by a joint's elements (J), from the forces its last step left: the step
+// itself does not sum it, since only samples and energy checks ask for it (spec: flat-joint.md,
+// Energy).
+template <int Dim, class Elements>
+KOKKOS_INLINE_FUNCTION double joint_elastic_energy(const FlatJointLaw& law, const ElementTable& table, double ra,
+                                                   double rb, const Elements& elem) {
+  const double rbar = law.radius_multiplier * compat::min(ra, rb);
+  const double area_scale = Dim == 2 ? rbar : rbar * rbar;
+  const double inverse_area_scale = 1.0 / area_scale;
+  const double inverse_kn = (ra + rb) / law.modulus, inverse_ks = inverse_kn * law.stiffness_ratio;
+  const int rings = Dim == 2 ? 1 : law.rings, sectors = Dim == 2 ? law.element_count(Dim) : law.sectors;
+  double energy = 0.0;
+  for (int ring = 0, e = 0; ring < rings; ++ring) {
+    for (int sector = 0; sector < sectors; ++sector, ++e) {
+      const double inverse_area = unit_element<Dim>(table, e, ring, sector).inverse_area * inverse_area_scale;
+      const double fs[2] = {elem.shear(e, 0), Dim == 3 ? elem.shear(e, 1) : 0.0};
+      energy += spring_energy(elem.normal(e), fs, inverse_kn, inverse_ks, inverse_area);
+    }
+  }
+  return energy;
 }
 
 // The same for one joint (the tests): the element table made on the spot.
@@ -410,6 +452,16 @@ struct ElementAccess {
     cracks.where(slot, 2) = e;
   }
 };
+
+// The elastic energy of every joint into contacts.elastic_energy (the force kernel leaves it to
+// this; other contacts' it writes itself).
+template <int Dim>
+void store_joint_energies(const Particles<Dim>& p, const ContactStore<Dim>& s, const FlatJointStore<Dim>& joints,
+                          const FlatJointLaw& fj);
+extern template void store_joint_energies<2>(const Particles<2>&, const ContactStore<2>&, const FlatJointStore<2>&,
+                                             const FlatJointLaw&);
+extern template void store_joint_energies<3>(const Particles<3>&, const ContactStore<3>&, const FlatJointStore<3>&,
+                                             const FlatJointLaw&);
 
 // Forces of every listed pair: flat joints where installed, the linear law elsewhere. The
 // dissipation and crack count of this evaluation go to `lost` on the device: no read-back.

@@ -7,6 +7,9 @@
 #                 then only build/custom is made
 #   KOKKOS_SRC    build Kokkos from this source folder instead of Debian's trilinos source package
 #   FJDEM_BUILD_TYPE  CMake build type (default Release)
+#   FJDEM_NATIVE  1: also build build/native, OpenMP with -march=native (this machine's vector
+#                 unit: AVX2/AVX-512 and FMA on most servers); its results differ from the generic
+#                 builds' in the last bits (FMA contraction), and its binaries run only on such CPUs
 #   FJDEM_CUDA_CHECK  1: also build a CUDA Kokkos and compile all of fjdem for CUDA in build/cuda
 #                 (nothing runs; needs nvcc); 0: skip; default (auto): 1 where nvcc is found
 #                 (docs/gpu.md)
@@ -118,6 +121,10 @@ else
   build_fjdem "$repo/build/serial" "$cache/kokkos-serial"
   build_fjdem "$repo/build/openmp" "$cache/kokkos-openmp" -DFJDEM_SERIAL_REFERENCE="$repo/build/serial/fjdem" \
     -DFJDEM_CHECK_HEADERS=OFF  # the Serial build checks the headers
+  if [ "${FJDEM_NATIVE:-0}" = 1 ]; then
+    build_fjdem "$repo/build/native" "$cache/kokkos-openmp" -DFJDEM_NATIVE=ON \
+      -DFJDEM_BUILD_TESTS=OFF
+  fi
   nvcc=$(find_nvcc)
   cuda_check=${FJDEM_CUDA_CHECK:-auto}
   if [ "$cuda_check" = 0 ]; then
