@@ -40,12 +40,18 @@ foreach(layer core kernels coupling io analysis lab calibrate)
   fjdem_layer(${layer})
 endforeach()
 set(FJDEM_WARNINGS -Wall -Wextra)
+# Value-safe floating-point flags for the host kernels: no errno from sqrt (a branch around every
+# square root) and no trapping (so that conditionals of arithmetic become selects, and loops
+# vector code). Neither changes a result: no reassociation, no contraction.
+if(NOT FJDEM_ENABLE_CUDA AND CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
+  set(FJDEM_KERNEL_FLAGS -fno-math-errno -fno-trapping-math)
+endif()
 
 # core + kernels: data, the time loop and the device code (Kokkos).
 add_library(fjdem_core STATIC ${core_SOURCES} ${kernels_SOURCES})
 target_include_directories(fjdem_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(fjdem_core PUBLIC Kokkos::kokkos)
-target_compile_options(fjdem_core PRIVATE ${FJDEM_WARNINGS})
+target_compile_options(fjdem_core PRIVATE ${FJDEM_WARNINGS} ${FJDEM_KERNEL_FLAGS})
 
 # coupling: the FEM membrane (Eigen, host), its exchange with the particles, the virtual DIC.
 add_library(fjdem_coupling STATIC ${coupling_SOURCES})
