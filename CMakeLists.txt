@@ -41,8 +41,8 @@ foreach(layer core kernels coupling io analysis lab calibrate)
 endforeach()
 set(FJDEM_WARNINGS -Wall -Wextra)
 # Value-safe floating-point flags for the host kernels: no errno from sqrt (a branch around every
-# square root) and no trapping (so that conditionals of arithmetic become selects, and loops
-# vector code). Neither changes a result: no reassociation, no contraction.
+# square root) and no trapping (conditionals of arithmetic may become selects). Neither changes a
+# result: no reassociation, no contraction.
 if(NOT FJDEM_ENABLE_CUDA AND CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   set(FJDEM_KERNEL_FLAGS -fno-math-errno -fno-trapping-math)
 endif()

@@ -36,6 +36,9 @@ struct FlatJointLaw {
   bool twist = false;                // resist twist (3D), else PFC's bend-only kinematics
   double separation_gap = 0.0;       // m: a joint whose surfaces are further apart is torn off and deleted (0: never)
   KOKKOS_INLINE_FUNCTION int element_count(int dimension) const { return dimension == 2 ? elements : rings * sectors; }
+  // Elements are numbered ring by ring; 2D is one "ring" of its N segments.
+  KOKKOS_INLINE_FUNCTION int ring_count(int dimension) const { return dimension == 2 ? 1 : rings; }
+  KOKKOS_INLINE_FUNCTION int ring_size(int dimension) const { return dimension == 2 ? elements : sectors; }
 };
 
 enum CrackType : int { kTensionCrack = 1, kShearCrack = 2 };
@@ -168,13 +171,14 @@ KOKKOS_INLINE_FUNCTION void joint_frame(const Vec<Dim>& n, Vec<Dim>& t1, Vec<Dim
     t2 = Vec<2>::zero();
   } else {
     t1 -= dot(t1, n) * n;
-    const double len = norm(t1);
+    double len = norm(t1);
     if (len < 1e-12) {
       // Degenerate: any direction normal to n.
       t1 = compat::fabs(n[0]) < 0.9 ? Vec<3>{{1, 0, 0}} : Vec<3>{{0, 1, 0}};
       t1 -= dot(t1, n) * n;
+      len = norm(t1);
     }
-    t1 = (1.0 / (len < 1e-12 ? norm(t1) : len)) * t1;  // len is norm(t1) unless replaced
+    t1 = (1.0 / len) * t1;
     t2 = cross(n, t1);
   }
 }
@@ -234,6 +238,25 @@ KOKKOS_INLINE_FUNCTION double break_element(const FlatJointLaw& law, const Eleme
   return fn;
 }
 
+// What the step and the energy both derive from a joint's two radii: the interface radius Rbar,
+// the scale of element areas (unit area x Rbar^(Dim-1)), and the stiffness per unit area
+// (spec: flat-joint.md, Stiffness) with its inverses.
+struct JointScales {
+  double rbar, area_scale, inverse_area_scale, kn, ks, inverse_kn, inverse_ks;
+};
+template <int Dim>
+KOKKOS_INLINE_FUNCTION JointScales joint_scales(const FlatJointLaw& law, double ra, double rb) {
+  JointScales j;
+  j.rbar = law.radius_multiplier * compat::min(ra, rb);
+  j.area_scale = Dim == 2 ? j.rbar : j.rbar * j.rbar;
+  j.inverse_area_scale = 1.0 / j.area_scale;
+  j.kn = law.modulus / (ra + rb);
+  j.ks = j.kn / law.stiffness_ratio;
+  j.inverse_kn = (ra + rb) / law.modulus;
+  j.inverse_ks = j.inverse_kn * law.stiffness_ratio;
+  return j;
+}
+
 // Advances one flat joint by one step. Element arrays are accessed through `elem`, which offers
 // state(e), gap(e), normal(e), shear(e, k) and on_crack(e, type, position).
 //
@@ -250,13 +273,10 @@ KOKKOS_FORCEINLINE_FUNCTION JointStep<Dim> flat_joint_step(const FlatJointLaw& l
                                                       const Elements& elem) {
   JointStep<Dim> out;
   const Vec<Dim>& n = g.normal;
-  const double rbar = law.radius_multiplier * compat::min(ra, rb);
-  const double area_scale = Dim == 2 ? rbar : rbar * rbar;  // element area = unit area x this
-  const double inverse_area_scale = 1.0 / area_scale;
+  const JointScales scales = joint_scales<Dim>(law, ra, rb);
+  const double rbar = scales.rbar, area_scale = scales.area_scale, inverse_area_scale = scales.inverse_area_scale;
+  const double kn = scales.kn, ks = scales.ks, inverse_kn = scales.inverse_kn, inverse_ks = scales.inverse_ks;
   const int count = law.element_count(Dim);
-  const double kn = law.modulus / (ra + rb);  // per unit area (spec: flat-joint.md, Stiffness)
-  const double ks = kn / law.stiffness_ratio;
-  const double inverse_kn = (ra + rb) / law.modulus, inverse_ks = inverse_kn * law.stiffness_ratio;
   if (law.separation_gap > 0.0 && g.gap > law.separation_gap) {
     // The surfaces are further apart than any joint was installed: no interface is left. Element
     // gaps follow the relative rotation, so after large rolling a bonded element can still read
@@ -304,7 +324,7 @@ KOKKOS_FORCEINLINE_FUNCTION JointStep<Dim> flat_joint_step(const FlatJointLaw& l
   // 2D has no t2 component (fs[1] would stay +0): it is left out, which changes no bit.
   double force_n = 0.0, force_t[2] = {0.0, 0.0}, moment_frame[3] = {0.0, 0.0, 0.0};
   bool all_open = true, all_unbonded = true;
-  const int rings = Dim == 2 ? 1 : law.rings, sectors = Dim == 2 ? count : law.sectors;
+  const int rings = law.ring_count(Dim), sectors = law.ring_size(Dim);
   for (int ring = 0, e = 0; ring < rings; ++ring) {
     for (int sector = 0; sector < sectors; ++sector, ++e) {
       const UnitElement u = unit_element<Dim>(table, e, ring, sector);
@@ -384,17 +404,14 @@ KOKKOS_FORCEINLINE_FUNCTION JointStep<Dim> flat_joint_step(const FlatJointLaw& l
 template <int Dim, class Elements>
 KOKKOS_INLINE_FUNCTION double joint_elastic_energy(const FlatJointLaw& law, const ElementTable& table, double ra,
                                                    double rb, const Elements& elem) {
-  const double rbar = law.radius_multiplier * compat::min(ra, rb);
-  const double area_scale = Dim == 2 ? rbar : rbar * rbar;
-  const double inverse_area_scale = 1.0 / area_scale;
-  const double inverse_kn = (ra + rb) / law.modulus, inverse_ks = inverse_kn * law.stiffness_ratio;
-  const int rings = Dim == 2 ? 1 : law.rings, sectors = Dim == 2 ? law.element_count(Dim) : law.sectors;
+  const JointScales scales = joint_scales<Dim>(law, ra, rb);
+  const int rings = law.ring_count(Dim), sectors = law.ring_size(Dim);
   double energy = 0.0;
   for (int ring = 0, e = 0; ring < rings; ++ring) {
     for (int sector = 0; sector < sectors; ++sector, ++e) {
-      const double inverse_area = unit_element<Dim>(table, e, ring, sector).inverse_area * inverse_area_scale;
+      const double inverse_area = unit_element<Dim>(table, e, ring, sector).inverse_area * scales.inverse_area_scale;
       const double fs[2] = {elem.shear(e, 0), Dim == 3 ? elem.shear(e, 1) : 0.0};
-      energy += spring_energy(elem.normal(e), fs, inverse_kn, inverse_ks, inverse_area);
+      energy += spring_energy(elem.normal(e), fs, scales.inverse_kn, scales.inverse_ks, inverse_area);
     }
   }
   return energy;
