@@ -212,17 +212,92 @@ AeStatistics analyse_catalogue(const std::vector<AeEvent>& events, double bin, i
 
 namespace {
 
-std::string b_text(const BValueFit& b, bool with_error = true) {
+// A maximum-likelihood b in a table whose header names its estimator, Mc and error.
+std::string b_text(const BValueFit& b) {
   if (!b.valid) return "-";
   char text[64];
-  if (with_error) std::snprintf(text, sizeof text, "%.3f +- %.3f", b.b, b.error);
-  else std::snprintf(text, sizeof text, "%.3f", b.b);
+  std::snprintf(text, sizeof text, "%.3f +- %.3f", b.b, b.error);
   return text;
 }
 
 double share(long part, long total) { return total > 0 ? 100.0 * part / total : 0.0; }
 
+double value_or_nan(bool valid, double value) { return valid ? value : std::nan(""); }
+
 }  // namespace
+
+std::vector<BValueEstimate> b_value_estimates(const AeStatistics& s) {
+  std::vector<BValueEstimate> out = {{kMaxLikelihood, kWholeCatalogue, s.max_likelihood},
+                                     {kLeastSquares, kWholeCatalogue, s.least_squares},
+                                     {kMaxLikelihood, kBeforePeak, s.pre_peak}};
+  for (const auto& st : s.stages)
+    if (st.stage >= 1) out.push_back({kMaxLikelihood, st.stage, st.b});
+  return out;
+}
+
+const char* b_estimator_name(int estimator) {
+  return estimator == kLeastSquares ? "least squares" : "maximum likelihood";
+}
+
+std::string b_window_name(int window) {
+  if (window == kWholeCatalogue) return "whole catalogue";
+  if (window == kBeforePeak) return "before the peak (stages 1-5, own Mc)";
+  const auto& names = damage_stage_names();
+  const bool named = window >= 1 && window <= static_cast<int>(names.size());
+  return "stage " + std::to_string(window) + (named ? " " + names[window - 1] : std::string());
+}
+
+std::string describe_b(const BValueEstimate& e) {
+  const BValueFit& f = e.fit;
+  char text[160];
+  if (!std::isfinite(f.mc)) return "- (no event with a magnitude)";
+  if (e.estimator == kLeastSquares) {
+    if (f.valid) std::snprintf(text, sizeof text, "%.3f (no error estimate; fit over the bins >= Mc %.2f)", f.b, f.mc);
+    else std::snprintf(text, sizeof text, "- (fewer than 3 bins >= Mc %.2f)", f.mc);
+  } else if (f.valid) {
+    std::snprintf(text, sizeof text, "%.3f +- %.3f (Shi-Bolt standard error; Mc %.2f by maximum curvature, %ld events >= Mc)",
+                  f.b, f.error, f.mc, f.events);
+  } else {
+    std::snprintf(text, sizeof text, "- (%ld events >= Mc %.2f, fewer than %ld)", f.events, f.mc, kMinEventsForB);
+  }
+  return text;
+}
+
+std::string b_line(const BValueEstimate& e) {
+  return "b, " + b_window_name(e.window) + ", " + b_estimator_name(e.estimator) + ": " + describe_b(e);
+}
+
+const std::vector<std::string>& b_value_columns() {
+  static const std::vector<std::string> columns = {"estimator", "window", "mc", "b", "b_error", "a", "events"};
+  return columns;
+}
+
+std::vector<double> b_value_row(const BValueEstimate& e) {
+  const BValueFit& f = e.fit;
+  return {static_cast<double>(e.estimator), static_cast<double>(e.window), f.mc, value_or_nan(f.valid, f.b),
+          value_or_nan(f.valid && e.estimator == kMaxLikelihood, f.error), value_or_nan(f.valid, f.a),
+          static_cast<double>(f.events)};
+}
+
+const std::vector<std::string>& b_window_columns() {
+  static const std::vector<std::string> columns = {"first_event", "last_event", "time_from", "time_to", "axial_strain_to",
+                                                   "mc", "b", "b_error", "events"};
+  return columns;
+}
+
+std::vector<double> b_window_row(const WindowBValue& w) {
+  return {static_cast<double>(w.first_event), static_cast<double>(w.last_event), w.time_from, w.time_to, w.axial_strain_to,
+          w.b.mc, value_or_nan(w.b.valid, w.b.b), value_or_nan(w.b.valid, w.b.error), static_cast<double>(w.b.events)};
+}
+
+const std::vector<std::string>& magnitude_columns() {
+  static const std::vector<std::string> columns = {"magnitude", "count", "cumulative"};
+  return columns;
+}
+
+std::vector<double> magnitude_row(const MagnitudeBin& bin) {
+  return {bin.magnitude, static_cast<double>(bin.count), static_cast<double>(bin.cumulative)};
+}
 
 std::string format_ae_summary(const AeStatistics& s) {
   std::ostringstream o;
@@ -233,12 +308,8 @@ std::string format_ae_summary(const AeStatistics& s) {
     std::snprintf(line, sizeof line, "  %-32s %.2f to %.2f\n", "AE Mw range", s.mw_min, s.mw_max);
     o << line;
   }
-  std::snprintf(line, sizeof line, "  %-32s %s (Mc %.2f, %ld events; least squares %s)\n", "AE b-value (max. likelihood)",
-                b_text(s.max_likelihood).c_str(), s.mc, s.max_likelihood.events, b_text(s.least_squares, false).c_str());
-  o << line;
-  std::snprintf(line, sizeof line, "  %-32s %s (Mc %.2f, %ld events)\n", "AE b-value before the peak",
-                b_text(s.pre_peak).c_str(), s.pre_peak.mc, s.pre_peak.events);
-  o << line;
+  for (const auto& e : b_value_estimates(s))
+    if (e.window <= kBeforePeak) o << "  AE " << b_line(e) << "\n";
   std::snprintf(line, sizeof line, "  %-32s %.1f / %.1f / %.1f %%\n", "AE tensile / shear / compressive", share(s.tensile, s.events),
                 share(s.shear, s.events), share(s.compressive, s.events));
   o << line;
@@ -258,12 +329,8 @@ std::string format_ae_statistics(const AeStatistics& s) {
                   s.mc);
     o << line;
   }
-  std::snprintf(line, sizeof line, "  b (Aki-Utsu, Shi-Bolt error): %s over %ld events >= Mc; least squares: %s\n",
-                b_text(s.max_likelihood).c_str(), s.max_likelihood.events, b_text(s.least_squares, false).c_str());
-  o << line;
-  std::snprintf(line, sizeof line, "  b before the peak (stages 1-5, their own Mc %.2f): %s over %ld events\n", s.pre_peak.mc,
-                b_text(s.pre_peak).c_str(), s.pre_peak.events);
-  o << line;
+  for (const auto& e : b_value_estimates(s))
+    if (e.window <= kBeforePeak) o << "  " << b_line(e) << "\n";
   std::snprintf(line, sizeof line, "  events at the limit of %d source particles (kAeMaxSources): %ld, holding %.1f %% of the cracks\n",
                 kAeMaxSources, s.capped, 100.0 * s.capped_crack_share);
   o << line;
@@ -278,8 +345,9 @@ std::string format_ae_statistics(const AeStatistics& s) {
     o << line;
   }
 
-  o << "\nb per damage stage (Mc of the whole catalogue):\n"
-       "  stage                          events  tensile    shear  compr.   b\n";
+  std::snprintf(line, sizeof line, "\nb per damage stage: maximum likelihood over M >= Mc %.2f of the whole catalogue, "
+                "+- Shi-Bolt standard error:\n", s.mc);
+  o << line << "  stage                          events  tensile    shear  compr.   b\n";
   for (const auto& st : s.stages) {
     if (st.events == 0 && st.stage == 0) continue;
     std::snprintf(line, sizeof line, "  %d %-28s %7ld  %7ld  %7ld  %6ld   %s\n", st.stage, st.name.c_str(), st.events, st.tensile,
@@ -287,8 +355,9 @@ std::string format_ae_statistics(const AeStatistics& s) {
     o << line;
   }
 
-  o << "\nb over sliding windows of " << s.window << " events >= Mc (shift " << std::max(1, s.window / 10) << "):\n"
-       "  events         time to [s]   axial strain   b\n";
+  std::snprintf(line, sizeof line, "\nb over sliding windows of %d events >= Mc (shift %d): maximum likelihood, Mc %.2f of the "
+                "whole catalogue, +- Shi-Bolt standard error:\n", s.window, std::max(1, s.window / 10), s.mc);
+  o << line << "  events         time to [s]   axial strain   b\n";
   for (const auto& w : s.windows) {
     std::snprintf(line, sizeof line, "  %5ld-%-6ld  %12.5g   %12.5g   %s\n", w.first_event, w.last_event, w.time_to,
                   w.axial_strain_to, b_text(w.b).c_str());
@@ -313,6 +382,14 @@ std::ofstream open_csv(const std::string& path) {
   return out;
 }
 
+void write_csv_row(std::ofstream& out, const std::vector<double>& row) {
+  for (std::size_t k = 0; k < row.size(); ++k) out << (k ? "," : "") << row[k];
+}
+
+void write_csv_header(std::ofstream& out, const std::vector<std::string>& columns) {
+  for (std::size_t k = 0; k < columns.size(); ++k) out << (k ? "," : "") << columns[k];
+}
+
 }  // namespace
 
 std::vector<std::string> write_ae_csv(const AeStatistics& s, const std::vector<AeEvent>& events, const std::string& stem) {
@@ -329,17 +406,22 @@ std::vector<std::string> write_ae_csv(const AeStatistics& s, const std::vector<A
   {
     paths.push_back(stem + "_ae_magnitudes.csv");
     auto out = open_csv(paths.back());
-    out << "magnitude,count,cumulative\n";
-    for (const auto& b : s.magnitudes) out << b.magnitude << ',' << b.count << ',' << b.cumulative << '\n';
+    write_csv_header(out, magnitude_columns());
+    out << '\n';
+    for (const auto& b : s.magnitudes) {
+      write_csv_row(out, magnitude_row(b));
+      out << '\n';
+    }
   }
   {
     paths.push_back(stem + "_ae_bvalue_window.csv");
     auto out = open_csv(paths.back());
-    out << "first_event,last_event,time_from,time_to,axial_strain_to,mc,b,b_error,events\n";
-    for (const auto& w : s.windows)
-      out << w.first_event << ',' << w.last_event << ',' << w.time_from << ',' << w.time_to << ',' << w.axial_strain_to << ','
-          << w.b.mc << ',' << (w.b.valid ? w.b.b : std::nan("")) << ',' << (w.b.valid ? w.b.error : std::nan("")) << ','
-          << w.b.events << '\n';
+    write_csv_header(out, b_window_columns());
+    out << '\n';
+    for (const auto& w : s.windows) {
+      write_csv_row(out, b_window_row(w));
+      out << '\n';
+    }
   }
   {
     paths.push_back(stem + "_ae_rvalues.csv");
@@ -353,17 +435,19 @@ std::vector<std::string> write_ae_csv(const AeStatistics& s, const std::vector<A
     out << "stage,name,events,tensile,shear,compressive,mc,b,b_error,events_above_mc\n";
     for (const auto& st : s.stages)
       out << st.stage << ",\"" << st.name << "\"," << st.events << ',' << st.tensile << ',' << st.shear << ','
-          << st.compressive << ',' << st.b.mc << ',' << (st.b.valid ? st.b.b : std::nan("")) << ','
-          << (st.b.valid ? st.b.error : std::nan("")) << ',' << st.b.events << '\n';
+          << st.compressive << ',' << st.b.mc << ',' << value_or_nan(st.b.valid, st.b.b) << ','
+          << value_or_nan(st.b.valid, st.b.error) << ',' << st.b.events << '\n';
   }
   {
+    // The rows of /ae_b_values, each with the words the reports print it with.
     paths.push_back(stem + "_ae_bvalue.csv");
     auto out = open_csv(paths.back());
-    out << "method,mc,b,b_error,a,events\n";
-    for (const auto* f : {&s.max_likelihood, &s.least_squares})
-      out << (f == &s.max_likelihood ? "max_likelihood" : "least_squares") << ',' << f->mc << ','
-          << (f->valid ? f->b : std::nan("")) << ',' << (f->valid ? f->error : std::nan("")) << ','
-          << (f->valid ? f->a : std::nan("")) << ',' << f->events << '\n';
+    write_csv_header(out, b_value_columns());
+    out << ",description\n";
+    for (const auto& e : b_value_estimates(s)) {
+      write_csv_row(out, b_value_row(e));
+      out << ",\"" << b_line(e) << "\"\n";
+    }
   }
   return paths;
 }

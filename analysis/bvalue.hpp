@@ -2,7 +2,8 @@
 // statistics): magnitude histogram and cumulative counts, the Gutenberg-Richter b-value by
 // maximum likelihood (Aki-Utsu, Shi-Bolt error) above Mc from maximum curvature and by least
 // squares on the cumulative curve, b per damage stage and over a sliding window of events, the
-// R-value distribution and the source types per stage. Printed by `fjdem ae` and the run summary,
+// R-value distribution and the source types per stage. Written to the run file at the end of the
+// run (the one source of every b a report shows), printed by `fjdem ae` and the run summary,
 // written as CSV next to the run.
 #pragma once
 #include <string>
@@ -84,6 +85,35 @@ struct AeStatistics {
 };
 
 AeStatistics analyse_catalogue(const std::vector<AeEvent>& events, double bin, int window);
+
+// The estimates of b that the run file holds (/ae_b_values, docs/output.md) and every report
+// prints, each named by its estimator and its window of events, so that no reader recomputes one.
+enum BEstimator { kMaxLikelihood = 1, kLeastSquares = 2 };  // Aki-Utsu; least squares on log10 N(>= M)
+constexpr int kWholeCatalogue = -1;  // window codes; 1..6 a damage stage (with the whole catalogue's Mc)
+constexpr int kBeforePeak = 0;       // stages 1-5, with their own Mc
+struct BValueEstimate {
+  int estimator = kMaxLikelihood;
+  int window = kWholeCatalogue;
+  BValueFit fit;
+};
+// Whole catalogue (maximum likelihood, least squares), before the peak, stages 1..6.
+std::vector<BValueEstimate> b_value_estimates(const AeStatistics& s);
+const char* b_estimator_name(int estimator);
+std::string b_window_name(int window);
+// The value with its uncertainty and Mc, e.g. "1.149 +- 0.088 (Shi-Bolt standard error; Mc -6.50
+// by maximum curvature, 139 events >= Mc)"; least squares says that it has no error estimate.
+std::string describe_b(const BValueEstimate& e);
+// "b, <window>, <estimator>: <describe_b>", one line of the run summary and of `fjdem ae`.
+std::string b_line(const BValueEstimate& e);
+
+// Rows of the run file's /ae_b_values, /ae_b_windows and /ae_magnitudes (docs/output.md), also the
+// CSV files of `fjdem ae`. b and b_error are NaN where no fit; b_error NaN for least squares.
+const std::vector<std::string>& b_value_columns();
+std::vector<double> b_value_row(const BValueEstimate& e);
+const std::vector<std::string>& b_window_columns();
+std::vector<double> b_window_row(const WindowBValue& w);
+const std::vector<std::string>& magnitude_columns();
+std::vector<double> magnitude_row(const MagnitudeBin& bin);
 
 // The tables `fjdem ae` prints.
 std::string format_ae_statistics(const AeStatistics& s);

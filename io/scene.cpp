@@ -114,6 +114,9 @@ const Key kKeys[] = {
     {FJDEM_KEY(loading.mode), {}, "", "none|uniaxial|triaxial|brazilian"},
     {FJDEM_KEY(loading.confining_stress), at_least(0), "Pa"},
     {FJDEM_KEY(loading.platen_speed), above(0), "m/s"},
+    {FJDEM_KEY(loading.platen_control), {}, "", "constant|adaptive"},
+    {FJDEM_KEY(loading.min_platen_speed), above(0), "m/s"},
+    {FJDEM_KEY(loading.target_crack_rate), above(0)},
     {FJDEM_KEY(loading.max_axial_strain), open(0, 1)},
     {FJDEM_KEY(loading.stop_fraction), open(0, 1)},
     {FJDEM_KEY(loading.confinement_tolerance), open(0, 1)},
@@ -459,6 +462,10 @@ struct Reader {
                "loading.mode");
     if (scene.loading.mode == "brazilian" && scene.dimension == 3 && sp.shape != "cylinder")
       fail_key(scene, "loading.mode", "a 3D Brazilian disc is cut from a cylinder (lab/brazilian.hpp)", "specimen.shape");
+    const auto& ld = scene.loading;
+    if (ld.platen_control == "adaptive" && ld.min_platen_speed > ld.platen_speed)
+      fail_key(scene, "loading.min_platen_speed", "must be at most loading.platen_speed, the adaptive servo's fastest",
+               "loading.platen_speed");
     if (scene.loading.mode == "triaxial" && !(scene.loading.confining_stress > 0))
       fail_key(scene, "loading.confining_stress", "must be > 0 (Pa) for a triaxial test",
                 "loading.mode");

@@ -73,7 +73,10 @@ struct WallParams {
 struct LoadingParams {
   std::string mode = "none";          // none | uniaxial | triaxial
   double confining_stress = 0.0;      // Pa, sigma3 (triaxial)
-  double platen_speed = 0.05;         // m/s, each platen moves toward the centre at this speed
+  double platen_speed = 0.05;         // m/s, each platen moves toward the centre at this speed (adaptive: at most)
+  std::string platen_control = "constant";  // constant | adaptive (a servo on the crack rate, lab/platen_servo.hpp)
+  double min_platen_speed = 0.005;    // m/s, adaptive: the slowest the servo goes
+  double target_crack_rate = 3e-4;   // adaptive: bonds broken per bond and per crossing time the servo allows
   double max_axial_strain = 0.02;     // stop here at the latest
   double stop_fraction = 0.7;         // stop after the peak when stress < fraction * peak
   double confinement_tolerance = 0.01;  // isotropic stage ends when |sigma - sigma3| < tol*sigma3

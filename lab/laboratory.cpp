@@ -20,6 +20,7 @@
 #include "lab/brazilian.hpp"
 #include "lab/laboratory_test.hpp"
 #include "lab/packing.hpp"
+#include "lab/platen_servo.hpp"
 #include "lab/recorder.hpp"
 #include "lab/scene_check.hpp"
 #include "lab/tables.hpp"
@@ -72,7 +73,7 @@ std::pair<double, double> estimated_bytes(const Scene& scene, const RunOptions& 
   const double largest_dt = scene.time.safety * estimated_critical_dt<Dim>(scene, r_min);
   const bool loads = !options.pack_only && scene.loading.mode != "none";
   const double steps =
-      loads ? scene.loading.max_axial_strain * sp.height / (2.0 * scene.loading.platen_speed * largest_dt) : 0.0;
+      loads ? scene.loading.max_axial_strain * sp.height / (2.0 * slowest_platen_speed(scene.loading) * largest_dt) : 0.0;
   const double frames = 2.0 + (scene.output.frame_interval > 0 ? steps / scene.output.frame_interval : 0.0);
   const double frame = n * 8.0 * (3 * Dim + spin + 2) + (fj.enabled ? 0.5 * pairs * 48.0 : 0.0);
   const double rows = steps / scene.output.sample_interval * 8.0 * time_series_columns().size();
@@ -233,8 +234,11 @@ RunSummary run_dimension(const Scene& scene, const RunOptions& options) {
   if (summary.quasi_static_warnings > 0 && !options.quiet)
     std::fprintf(stderr,
                  "warning: the unbalanced-force ratio exceeded loading.quasi_static_limit = %g in %d samples "
-                 "(max %.3g): lower loading.platen_speed for a quasi-static test\n",
-                 scene.loading.quasi_static_limit, summary.quasi_static_warnings, summary.max_unbalanced_ratio);
+                 "before the peak (max %.3g): %s for a quasi-static test (docs/accuracy.md, loading law)\n",
+                 scene.loading.quasi_static_limit, summary.quasi_static_warnings, summary.max_unbalanced_ratio,
+                 scene.loading.platen_control == "adaptive"
+                     ? "lower loading.min_platen_speed or loading.target_unbalanced_ratio"
+                     : "lower loading.platen_speed, or set loading.platen_control = \"adaptive\"");
   if (std::fabs(summary.porosity - summary.porosity_target) > 0.01 && !options.quiet)
     std::fprintf(stderr,
                  "warning: the packing jammed at porosity %.4f, not specimen.porosity = %.4f: a frictionless "

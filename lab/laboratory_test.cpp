@@ -8,6 +8,7 @@
 #include "core/profiling.hpp"
 #include "io/checkpoint.hpp"
 #include "lab/brazilian.hpp"
+#include "lab/platen_servo.hpp"
 #include "core/transfer.hpp"
 
 namespace fjdem {
@@ -105,6 +106,7 @@ void LoadingProgress::save_checkpoint(StateWriter& w) const {
   w.records("curve", curve);
   w.vector("curve_steps", curve_steps);
   w.vector("curve_times", curve_times);
+  w.vector("curve_unbalanced", curve_unbalanced);
 }
 
 void LoadingProgress::load_checkpoint(StateReader& r) {
@@ -112,6 +114,23 @@ void LoadingProgress::load_checkpoint(StateReader& r) {
   curve = r.records<CurvePoint>("curve");
   curve_steps = r.vector<long>("curve_steps");
   curve_times = r.vector<double>("curve_times");
+  curve_unbalanced = r.vector<double>("curve_unbalanced");
+}
+
+void count_quasi_static_warnings(const LoadingProgress& loading, double limit, RunSummary& summary) {
+  const auto& curve = loading.curve;
+  const auto peak = std::max_element(curve.begin(), curve.end(), [](const CurvePoint& a, const CurvePoint& b) {
+    return a.deviator < b.deviator;
+  });
+  double highest = 0.0;
+  for (auto p = curve.begin(); p != curve.end() && p <= peak; ++p) {
+    if (p->deviator < highest) continue;  // rising samples only: failure itself is dynamic
+    highest = p->deviator;
+    if (highest < kSeatingFraction * peak->deviator) continue;
+    const double ratio = loading.curve_unbalanced[p - curve.begin()];
+    summary.max_unbalanced_ratio = std::max(summary.max_unbalanced_ratio, ratio);
+    if (ratio > limit) ++summary.quasi_static_warnings;
+  }
 }
 
 template <int Dim>
@@ -315,13 +334,24 @@ void LaboratoryTest<Dim>::confine() {
 }
 
 template <int Dim>
+double LaboratoryTest<Dim>::crossing_time() const {
+  const auto& mat = scene_.material;
+  return height0_ / s_wave_speed(Dim, mat.effective_modulus, mat.stiffness_ratio, mat.density, scene_.specimen.porosity);
+}
+
+template <int Dim>
+void LaboratoryTest<Dim>::set_platen_speed(double speed) {
+  auto& walls = sim_.walls();
+  for (int w : {kBottomPlaten, kTopPlaten}) walls.wall[w].velocity = speed * walls.wall[w].normal;
+}
+
+template <int Dim>
 void LaboratoryTest<Dim>::begin_loading() {
   const auto& ld = scene_.loading;
-  auto& walls = sim_.walls();
-  for (int w : {kBottomPlaten, kTopPlaten}) walls.wall[w].velocity = ld.platen_speed * walls.wall[w].normal;
+  set_platen_speed(ld.platen_speed);
   loading_ = LoadingProgress{};
   loading_.max_steps =
-      static_cast<long>(std::ceil(ld.max_axial_strain * height0_ / (2.0 * ld.platen_speed * sim_.dt())));
+      static_cast<long>(std::ceil(ld.max_axial_strain * height0_ / (2.0 * slowest_platen_speed(ld) * sim_.dt())));
   loading_.cracks_before = summary_.tension_cracks + summary_.shear_cracks;
   loading_.start_step = sim_.step_count();
   loading_.start_time = sim_.time();
@@ -363,15 +393,14 @@ void LaboratoryTest<Dim>::load() {
     const double deviator = m.axial_stress - m.lateral_stress;
     const double cracks = summary_.tension_cracks + summary_.shear_cracks - cracks_before;
     if (cracks > 0 && summary_.first_crack_strain < 0) summary_.first_crack_strain = axial_strain_;
+    const double rate = crack_rate(cracks - (curve.empty() ? 0.0 : curve.back().cracks), summary_.bonds_installed,
+                                   sim_.time() - (curve_times.empty() ? start_time : curve_times.back()),
+                                   crossing_time());
+    set_platen_speed(adapted_platen_speed(ld, platen_speed(sim_.walls()), rate));
     curve.push_back({axial_strain_, lateral_strain_, volumetric_strain_, deviator, cracks});
     curve_steps.push_back(sim_.step_count());
     curve_times.push_back(sim_.time());
-    // The quasi-static measure counts before the peak; failure itself is dynamic.
-    const double ratio = sim_.unbalanced_force_ratio();
-    if (deviator >= peak) {
-      summary_.max_unbalanced_ratio = std::max(summary_.max_unbalanced_ratio, ratio);
-      if (ratio > ld.quasi_static_limit) ++summary_.quasi_static_warnings;
-    }
+    loading_.curve_unbalanced.push_back(sim_.unbalanced_force_ratio());
     if (deviator > peak) {
       peak = deviator;
       strain_at_peak = axial_strain_;
@@ -393,6 +422,7 @@ void LaboratoryTest<Dim>::load() {
   summary_.loading_copies_to_host = transfer_counts().to_host - transfers_before.to_host;
   summary_.loading_copies_to_device = transfer_counts().to_device - transfers_before.to_device;
   summary_.peak_stress = sigma1_at_peak;
+  count_quasi_static_warnings(loading_, ld.quasi_static_limit, summary_);
   summary_.curve = analyse_curve(curve, scene_.loading.compaction_strain);
   recorder_.write_curve_analysis(curve_steps, curve_times, curve, start_step, start_time, sigma3());
   recorder_.summarise_fabric(axial_strain_, strain_at_peak);

@@ -37,10 +37,18 @@ struct LoadingProgress {
   std::vector<CurvePoint> curve;
   std::vector<long> curve_steps;
   std::vector<double> curve_times;
+  std::vector<double> curve_unbalanced;  // the unbalanced-force ratio at each sample
 
   void save_checkpoint(StateWriter& w) const;
   void load_checkpoint(StateReader& r);
 };
+
+// The quasi-static check of a loading stage: the rising samples up to the peak whose
+// unbalanced-force ratio exceeds `limit` (summary.quasi_static_warnings, max_unbalanced_ratio).
+// Samples below kSeatingFraction of the peak deviator are seating: the ratio divides by contact
+// forces near zero there and is large at any platen speed (docs/accuracy.md, Loading law).
+constexpr double kSeatingFraction = 0.1;
+void count_quasi_static_warnings(const LoadingProgress& loading, double limit, RunSummary& summary);
 
 template <int Dim>
 class LaboratoryTest {
@@ -90,12 +98,17 @@ class LaboratoryTest {
   // One row of the time series; returns the measures.
   SpecimenMeasure sample();
 
+  // Both platens toward the centre at `speed`.
+  void set_platen_speed(double speed);
+  // Height over the shear-wave speed: the time a crack's stress wave takes to cross the specimen.
+  double crossing_time() const;
   // Isotropic confinement: every wall servo-controlled to sigma3.
   void confine();
   // The start of the loading stage: the platens set moving, the curve's bookkeeping begun.
   void begin_loading();
-  // Platens at constant speed while the lateral walls hold sigma3, until the stop rule. A restart
-  // comes in here with the bookkeeping of begin_loading() restored from its checkpoint.
+  // Platens at constant or adaptive speed (lab/platen_servo.hpp) while the lateral walls hold
+  // sigma3, until the stop rule. A restart comes in here with the bookkeeping of begin_loading()
+  // restored from its checkpoint (the platen speed is the walls' velocity, in the simulation's).
   void load();
 
   const Scene& scene_;

@@ -119,7 +119,7 @@ void Recorder<Dim>::sample(const SpecimenMeasure& m, const EnergyBalance& e, dou
                     static_cast<double>(summary_.bonds_intact), static_cast<double>(summary_.tension_cracks),
                     static_cast<double>(summary_.shear_cracks), e.kinetic, e.elastic, e.slip_and_viscous, e.damping,
                     e.bond_breakage, e.wall_work, e.error() / work_scale, sim_.unbalanced_force_ratio(),
-                    sim_.coordination()});
+                    sim_.coordination(), platen_speed(sim_.walls())});
   if (++rows_ % 50 == 0) out_->flush();
   if (fabric_ && rows_ % scene_.fabric.interval == 0) write_fabric_row(axial_strain);
   if (ae_) {
@@ -198,8 +198,13 @@ void Recorder<Dim>::finish_acoustic_emission() {
   record_acoustic_emission(true);
   out_->overwrite_column("ae_events", "damage_stage", ae_->assign_stages(summary_.curve));
   const auto& params = scene_.acoustic_emission;
-  summary_.acoustic_emission = analyse_catalogue(ae_->events(), params.magnitude_bin, params.window_events);
-  summary_.acoustic_emission.peak_held = sim_.ae_peak_events_held();
+  AeStatistics& s = summary_.acoustic_emission;
+  s = analyse_catalogue(ae_->events(), params.magnitude_bin, params.window_events);
+  s.peak_held = sim_.ae_peak_events_held();
+  // Into the file, so that `fjdem report` shows these numbers rather than its own.
+  for (const auto& bin : s.magnitudes) out_->append_row("ae_magnitudes", magnitude_row(bin));
+  for (const auto& e : b_value_estimates(s)) out_->append_row("ae_b_values", b_value_row(e));
+  for (const auto& w : s.windows) out_->append_row("ae_b_windows", b_window_row(w));
 }
 
 template <int Dim>

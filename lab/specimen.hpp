@@ -19,6 +19,13 @@ template <int Dim>
 WallSet<Dim> container_walls(const std::string& shape, double width, double depth, double height,
                              double platen_friction, double lateral_friction);
 
+// The top platen's speed toward the centre (the loading sets both platens alike), m/s.
+template <int Dim>
+double platen_speed(const WallSet<Dim>& walls) {
+  const auto& top = walls.wall[kTopPlaten];
+  return dot(top.velocity, top.normal);
+}
+
 // Current size of the specimen from its walls, and the stresses they carry (Pa, compression > 0).
 struct SpecimenMeasure {
   double height = 0;          // platen to platen, m

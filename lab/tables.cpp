@@ -1,6 +1,7 @@
 #include "lab/tables.hpp"
 
 #include "analysis/ae_catalogue.hpp"
+#include "analysis/bvalue.hpp"
 #include "analysis/fabric.hpp"
 #include "core/particles.hpp"
 #include "lab/laboratory_surface.hpp"
@@ -12,7 +13,7 @@ const std::vector<std::string>& time_series_columns() {
       "step", "time", "axial_strain", "lateral_strain", "volumetric_strain", "axial_stress", "lateral_stress",
       "deviator_stress", "bonds_intact", "tension_cracks", "shear_cracks", "kinetic_energy", "elastic_energy",
       "slip_dissipation", "damping_dissipation", "bond_breakage_energy", "wall_work", "energy_error",
-      "unbalanced_ratio", "coordination"};
+      "unbalanced_ratio", "coordination", "platen_speed"};
   return columns;
 }
 
@@ -61,7 +62,13 @@ void define_laboratory_outputs(OutputFile& out, const Scene& scene, std::size_t 
   out.define_table("curve_analysis", curve_analysis_columns());
   out.define_table("damage_stages", damage_stage_columns());
   if (scene.flat_joint.enabled) out.define_frame_rows("joint_frames", joint_frame_fields());
-  if (scene.acoustic_emission.enabled) out.define_table("ae_events", ae_event_columns());
+  if (scene.acoustic_emission.enabled) {
+    out.define_table("ae_events", ae_event_columns());
+    // The catalogue's statistics, written once at the end of the run (analysis/bvalue.hpp).
+    out.define_table("ae_magnitudes", magnitude_columns());
+    out.define_table("ae_b_values", b_value_columns());
+    out.define_table("ae_b_windows", b_window_columns());
+  }
   if (scene.fabric.enabled) {
     out.define_table("fabric", fabric_columns(Dim));
     out.define_table("fabric_rose", fabric_rose_columns(Dim));

@@ -12,7 +12,7 @@ from matplotlib.patches import Patch, Rectangle  # noqa: E402
 from matplotlib.transforms import blended_transform_factory  # noqa: E402
 
 import seismology  # noqa: E402
-from run_data import STAGE_NAMES  # noqa: E402
+from whole_process import RATE_STRAIN  # noqa: E402
 
 plt.rcParams.update({"font.size": 9, "axes.titlesize": 9, "legend.fontsize": 8, "figure.dpi": 110,
                      "savefig.dpi": 110, "axes.grid": False})
@@ -148,55 +148,82 @@ def _ae(run, minimum=1):
     return ae, finite
 
 
+def _b_values(run):
+    """fjdem's AE statistics of the run (seismology.BValues), or Skip saying why there are none."""
+    b = seismology.BValues(run)
+    if b.missing:
+        raise Skip(b.missing)
+    return b
+
+
+def _gutenberg_richter_line(ax, estimate, top, colour, style):
+    """log10 N(>= M) = a - b M from Mc up, labelled with its window, estimator and uncertainty."""
+    if estimate is None or not math.isfinite(estimate["b"]):
+        return
+    mm = np.linspace(estimate["mc"], top, 20)
+    error = "$\\pm$ %.2f (Shi-Bolt)" % estimate["b_error"] if math.isfinite(estimate["b_error"]) else \
+        "(no error estimate)"
+    ax.semilogy(mm, 10 ** (estimate["a"] - estimate["b"] * mm), color=colour, ls=style, lw=1.4,
+                label="%s:\nb = %.2f %s" % (seismology.window_and_estimator(estimate), estimate["b"], error))
+
+
 def magnitudes(run, path):
-    ae, finite = _ae(run, 5)
-    m = ae["mw"][finite]
-    centres, counts = seismology.histogram(m)
-    fit = seismology.b_value(m)
-    b_ls = seismology.least_squares_b(m, fit["mc"])
-    cumulative = counts[::-1].cumsum()[::-1]
-    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    b = _b_values(run)
+    h = b.magnitudes
+    if h is None or h["cumulative"][0] < 5:
+        raise Skip("fewer than 5 AE events with a magnitude")
+    fig, ax = plt.subplots(figsize=(6.4, 4.4))
     fig.subplots_adjust(left=0.11, right=0.97, top=0.92, bottom=0.12)
-    ax.bar(centres, counts, width=seismology.BIN * 0.9, color="#aec7e8", label="events per %.1f bin" % seismology.BIN)
-    ax.semilogy(centres, cumulative, "o", color="black", ms=3.5, label="cumulative N(>= M)")
-    if math.isfinite(fit["b"]):
-        mm = np.linspace(fit["mc"], centres.max(), 20)
-        ax.semilogy(mm, 10 ** (fit["a"] - fit["b"] * mm), color="#d62728", lw=1.4,
-                    label="Gutenberg-Richter, b = %.2f $\\pm$ %.2f" % (fit["b"], fit["sigma"]))
-        ax.axvline(fit["mc"], color="#888888", ls=":", lw=1, label="Mc = %.1f (maximum curvature)" % fit["mc"])
+    ax.bar(h["magnitude"], h["count"], width=b.bin * 0.9, color="#aec7e8", label="events per %.2g bin" % b.bin)
+    ax.semilogy(h["magnitude"], h["cumulative"], "o", color="black", ms=3.5, label="cumulative N(>= M)")
+    whole = b.estimate(seismology.MAX_LIKELIHOOD, seismology.WHOLE_CATALOGUE)
+    _gutenberg_richter_line(ax, whole, h["magnitude"].max(), "#d62728", "-")
+    _gutenberg_richter_line(ax, b.estimate(seismology.LEAST_SQUARES, seismology.WHOLE_CATALOGUE),
+                            h["magnitude"].max(), "#555555", "--")
+    if whole is not None and math.isfinite(whole["mc"]):
+        ax.axvline(whole["mc"], color="#888888", ls=":", lw=1, label="Mc = %.2f (maximum curvature)" % whole["mc"])
     ax.set_xlabel("moment magnitude $M_w$")
     ax.set_ylabel("number of events")
     ax.set_ylim(bottom=0.7)
-    ax.legend(loc="upper right", framealpha=0.9)
-    ax.set_title("Magnitudes of %d AE events (least-squares b = %.2f)" % (len(m), b_ls))
+    ax.legend(loc="upper right", framealpha=0.9, fontsize=7)
+    ax.set_title("Magnitudes of %d AE events (whole catalogue)" % h["cumulative"][0])
     _save(fig, path)
-    return "Magnitude histogram and cumulative counts with the maximum-likelihood Gutenberg-Richter fit " \
-        "(Aki-Utsu, Mc by maximum curvature, Shi-Bolt error)."
+    return "Magnitude histogram and cumulative counts of the whole catalogue with fjdem's two Gutenberg-Richter " \
+        "fits (/ae_b_values): maximum likelihood (Aki-Utsu, Mc by maximum curvature, +- Shi-Bolt standard error) " \
+        "and least squares on log10 N(>= M) over the bins >= Mc (no error estimate)."
+
+
+def _draw_b(ax, b, stages):
+    """The sliding b of /ae_b_windows with its error, and each stage's b as a bar over the stage."""
+    w = b.windows
+    if w is not None:
+        x = 100 * w["axial_strain_to"]
+        ax.fill_between(x, w["b"] - w["b_error"], w["b"] + w["b_error"], color="#d62728", alpha=0.25, lw=0,
+                        label="$\\pm$ Shi-Bolt standard error")
+        ax.plot(x, w["b"], color="#d62728", lw=1.4, label=b.sliding_window_name())
+    labelled = False
+    for s in stages:
+        e = b.stage(s["number"])
+        if e is None or not math.isfinite(e["b"]):
+            continue
+        ax.errorbar(50 * (s["strain_from"] + s["strain_to"]), e["b"], yerr=e["b_error"],
+                    xerr=50 * (s["strain_to"] - s["strain_from"]), fmt="none", ecolor="#1f4e79", lw=1.1,
+                    capsize=2, label=None if labelled else "per stage, $\\pm$ Shi-Bolt")
+        labelled = True
+    ax.set_ylabel("b-value [-]")
 
 
 def b_value_trend(run, path):
-    ae, finite = _ae(run, 40)
-    use = finite & np.isfinite(ae["axial_strain"])
-    order = np.argsort(ae["first_step"][use], kind="stable")
-    m = ae["mw"][use][order]
-    eps = ae["axial_strain"][use][order]
-    if len(m) < 40:
-        raise Skip("fewer than 40 AE events during loading")
-    window = max(20, min(200, len(m) // 4))
-    step = max(1, window // 4)
-    windows = seismology.sliding_b(m, window, step)
-    ends = np.array([w[0] for w in windows])
-    b = np.array([w[1] for w in windows])
-    sigma = np.array([w[2] for w in windows])
+    b = _b_values(run)
+    if b.windows is None:
+        raise Skip("fewer events >= Mc than one sliding window (acoustic_emission.window_events = %d)"
+                   % b.window_events)
     stages = run.stages()
     fig, ax = _figure(stages, twin=True)
     right = ax.twinx()
     shade_stages(right, stages)
-    x = 100 * eps[ends]
-    ax.fill_between(x, b - sigma, b + sigma, color="#d62728", alpha=0.25, lw=0, label="$\\pm$ standard error")
-    ax.plot(x, b, color="#d62728", lw=1.4, label="b-value, windows of %d events" % window)
-    ax.set_xlabel("axial strain at the window's last event [%]")
-    ax.set_ylabel("b-value [-]")
+    _draw_b(ax, b, stages)
+    ax.set_xlabel("axial strain [%] (windows: at their last event)")
     ts = run.loading_series()
     right.plot(100 * ts["axial_strain"], ts["deviator_stress"] / 1e6, color="#555555", lw=1, label="deviator stress")
     right.set_ylabel("deviator stress [MPa]")
@@ -207,10 +234,12 @@ def b_value_trend(run, path):
     ax.legend(h1 + h2, l1 + l2, loc="upper left", framealpha=0.9)  # b starts late, the stress low
     ax.set_zorder(right.get_zorder() + 1)
     ax.patch.set_visible(False)
-    ax.set_title("b-value through the test", pad=14)
+    ax.set_title("b-value through the test: maximum likelihood, Mc of the whole catalogue", pad=14)
     stage_legend(fig, stages)
     _save(fig, path)
-    return "Maximum-likelihood b-value over a sliding window of events through the loading stage."
+    return "Maximum-likelihood b-value (Aki-Utsu, Mc of the whole catalogue, +- Shi-Bolt standard error) over " \
+        "%s against the axial strain of each window's last event, and per damage stage (/ae_b_windows, " \
+        "/ae_b_values)." % b.sliding_window_name()
 
 
 def r_values(run, path):
@@ -342,12 +371,9 @@ def roses(run, path):
 
 
 def fabric(run, path):
-    table = run.table("fabric")
-    if table is None:
+    t = run.loading_rows("fabric")
+    if t is None:
         raise Skip("no /fabric (fabric off: fabric.enabled)")
-    analysis = run.curve_analysis()
-    keep = table["step"] >= (analysis["start_step"] if analysis else -1)
-    t = {k: v[keep] for k, v in table.items()}
     if len(t["step"]) < 2:
         raise Skip("fewer than two /fabric rows during loading")
     stages = run.stages()
@@ -501,3 +527,108 @@ def dic(run, path):
     _save(fig, path)
     return "Spread S of the virtual-DIC surface strain through the test, and the horizontal surface " \
         "displacement at the last DIC frame."
+
+
+def _stress_panel(ax, process, ts):
+    ax.plot(100 * ts["axial_strain"], ts["deviator_stress"] / 1e6, color="black", lw=1.3)
+    ax.set_ylabel("deviator\n[MPa]")
+    ax.set_ylim(bottom=0)
+
+
+def _ae_rate_panel(ax, process, ts):
+    eps, moment = process.loading_events()
+    edges = np.linspace(0.0, ts["axial_strain"].max(), 41)
+    counts, _ = np.histogram(eps, edges)
+    ax.stairs(counts * RATE_STRAIN / np.diff(edges), 100 * edges, color="#2ca02c", lw=1.2,
+              label="AE rate")
+    ax.set_ylabel("AE events per\n0.1 % strain")
+    right = ax.twinx()
+    right.step(100 * eps, moment, where="post", color="#8c564b", lw=1.2, label="cumulative M0")
+    right.set_ylabel("cumulative M0\n[%s]" % process.moment_unit())
+    right.set_ylim(bottom=0)
+    h1, l1 = ax.get_legend_handles_labels()
+    h2, l2 = right.get_legend_handles_labels()
+    ax.legend(h1 + h2, l1 + l2, loc="upper left", framealpha=0.9, fontsize=7)
+
+
+def _b_panel(ax, process, ts):
+    _draw_b(ax, process.b, process.stages)
+    ax.legend(loc="upper right", framealpha=0.9, fontsize=7)
+
+
+def _source_panel(ax, process, ts):
+    labelled = False
+    for s in process.stages:
+        shares = process.source_shares(s["number"])
+        if shares is None:
+            continue
+        span, bottom = [100 * s["strain_from"], 100 * s["strain_to"]], 0.0
+        for share, (name, colour) in zip(shares, SOURCE_TYPES.values()):
+            ax.fill_between(span, bottom, bottom + share, color=colour, alpha=0.8, lw=0,
+                            label=None if labelled else name)
+            bottom += share
+        labelled = True
+    ax.set_ylim(0, 100)
+    ax.set_ylabel("sources per\nstage [%]")
+    ax.legend(loc="lower left", framealpha=0.9, fontsize=7, ncol=3)
+
+
+def _fabric_panel(ax, process, ts):
+    x = 100 * process.fabric["axial_strain"]
+    right = ax.twinx()
+    for column, name in process.fabric_columns():
+        target, colour = (right, "#ff7f0e") if "force" in column else (ax, "black")
+        target.plot(x, process.fabric[column], color=colour, lw=1.2, ls="--" if name.startswith("b") else "-",
+                    label="%s (all contacts)" % name)
+    ax.set_ylabel("contact-normal\nanisotropy")
+    right.set_ylabel("normal-force\nanisotropy", color="#ff7f0e")
+    h1, l1 = ax.get_legend_handles_labels()
+    h2, l2 = right.get_legend_handles_labels()
+    ax.legend(h1 + h2, l1 + l2, loc="upper left", framealpha=0.9, fontsize=7)
+
+
+def _spread_panel(ax, process, ts):
+    ax.plot(100 * process.dic["axial_strain"], process.dic["deviation"], color="#9467bd", lw=1.3)
+    ax.set_ylabel("DIC spread S\n[-]")
+
+
+def whole_process_indices(process, path):
+    """Stress and every internal and surface index of the run against axial strain, stages shaded."""
+    run, stages = process.run, process.stages
+    if not stages:
+        raise Skip("no /damage_stages (the curve analysis found no stages)")
+    if not process.has_indices():
+        raise Skip("no internal or surface index: acoustic emission, fabric and DIC are all off")
+    ts = _loading(run)
+    panels = [_stress_panel]
+    if process.ae is not None:
+        panels.append(_ae_rate_panel)
+        if not process.b.missing:
+            panels.append(_b_panel)
+        panels.append(_source_panel)
+    if process.fabric is not None:
+        panels.append(_fabric_panel)
+    if process.dic is not None:
+        panels.append(_spread_panel)
+    fig, axes = plt.subplots(len(panels), 1, sharex=True, figsize=(6.8, 1.5 * len(panels) + 1.5), squeeze=False)
+    fig.subplots_adjust(left=0.15, right=0.85, top=1 - 0.5 / fig.get_figheight(),
+                        bottom=1.15 / fig.get_figheight(), hspace=0.12)
+    for ax, panel in zip(axes[:, 0], panels):
+        shade_stages(ax, stages, label=ax is axes[0, 0])
+        panel(ax, process, ts)
+    axes[-1, 0].set_xlabel("axial strain [%]")
+    axes[-1, 0].set_xlim(100 * ts["axial_strain"].min(), 100 * ts["axial_strain"].max())
+    axes[0, 0].set_title("The whole process: internal and surface indices through the damage stages", pad=14)
+    stage_legend(fig, stages)
+    _save(fig, path)
+    return "From the top: deviator stress; " + ", ".join(_PANEL_WORDS[p] for p in panels[1:]) + \
+        "; against axial strain, the six damage stages shaded (docs/damage-stages.md)."
+
+
+_PANEL_WORDS = {
+    _ae_rate_panel: "AE events per 0.1 % axial strain (40 bins) with the cumulative scalar moment M0",
+    _b_panel: "maximum-likelihood b (Mc of the whole catalogue, +- Shi-Bolt) over sliding windows and per stage",
+    _source_panel: "the shares of tensile, shear and compressive sources in each stage",
+    _fabric_panel: "contact-normal anisotropy and normal-force anisotropy of all contacts (/fabric)",
+    _spread_panel: "the virtual-DIC strain spread S (/dic)",
+}

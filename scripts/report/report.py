@@ -9,7 +9,6 @@ in the summary saying why. Exit status 0 when the summary was written, 2 on bad 
 """
 import argparse
 import html
-import math
 import os
 import sys
 
@@ -20,7 +19,8 @@ sys.dont_write_bytecode = True  # no __pycache__ in the source tree
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import figures  # noqa: E402
 import seismology  # noqa: E402
-from run_data import Run  # noqa: E402
+from run_data import Run, number  # noqa: E402
+from whole_process import WholeProcess  # noqa: E402
 
 FIGURES = [
     ("stress_strain.png", "Stress-strain", figures.stress_strain),
@@ -32,6 +32,7 @@ FIGURES = [
     ("roses.png", "Rose diagrams", figures.roses),
     ("fabric.png", "Fabric anisotropy", figures.fabric),
     ("dic.png", "Virtual DIC", figures.dic),
+    ("whole_process.png", "Whole process", None),  # drawn from the WholeProcess the tables use
 ]
 
 
@@ -53,11 +54,7 @@ def last_frame(path):
         return f["frames/x"][k], f["frames/radius"][k], f["frames/damage"][k]
 
 
-def number(value, scale=1.0, digits=4):
-    return "-" if value is None or not math.isfinite(value) else ("%." + str(digits) + "g") % (value / scale)
-
-
-def results_table(run):
+def results_table(run, b_values):
     a = run.curve_analysis()
     if a is None:
         return []
@@ -76,14 +73,12 @@ def results_table(run):
                                                                   (cracks["type"] == 2).sum()), "-"))
     ae = run.table("ae_events")
     if ae is not None:
-        fit = seismology.b_value(ae["mw"])
         rows.append(("AE events", "%d" % len(ae["mw"]), "-"))
-        rows.append(("b-value (whole catalogue)", "%s +/- %s (Mc %s, %d events)" % (
-            number(fit["b"], 1, 3), number(fit["sigma"], 1, 2), number(fit["mc"], 1, 2), fit["n"]), "-"))
+        rows += [(seismology.label(e), seismology.describe(e), "-") for e in b_values.headline()]
     return rows
 
 
-def stage_rows(run):
+def stage_rows(run, b_values):
     ae = run.table("ae_events")
     rows = []
     for s in run.stages():
@@ -91,9 +86,9 @@ def stage_rows(run):
                "%.3f - %.3f" % (100 * s["strain_from"], 100 * s["strain_to"]),
                "%.2f - %.2f" % (s["stress_from"] / 1e6, s["stress_to"] / 1e6), "%d" % s["cracks"]]
         if ae is not None:
-            in_stage = ae["damage_stage"] == s["number"]
-            fit = seismology.b_value(ae["mw"][in_stage])
-            row += ["%d" % in_stage.sum(), number(fit["b"], 1, 3)]
+            row.append("%d" % (ae["damage_stage"] == s["number"]).sum())
+        if not b_values.missing:
+            row.append(seismology.b_text(b_values.stage(s["number"])))
         rows.append(row)
     return rows
 
@@ -108,6 +103,50 @@ def html_table(header, rows):
     out = ["<table>", "<tr>" + "".join("<th>%s</th>" % html.escape(h) for h in header) + "</tr>"]
     out += ["<tr>" + "".join("<td>%s</td>" % html.escape(c) for c in r) + "</tr>" for r in rows]
     return out + ["</table>"]
+
+
+def add_table(md, page, heading, header, rows, text=None, level=2):
+    """A heading, a paragraph when given, and a table, in both the Markdown and the HTML summary."""
+    md += ["#" * level + " " + heading, ""] + ([text, ""] if text else []) + markdown_table(header, rows) + [""]
+    page += ["<h%d>%s</h%d>" % (level, html.escape(heading), level)] + (
+        ["<p>%s</p>" % html.escape(text)] if text else []) + html_table(header, rows)
+
+
+def draw_figures(run, folder, process):
+    """Every figure the run has data for: (file, title, caption) drawn, and "title: why" for the rest."""
+    special = {"damage_map.png": lambda r, path: figures.damage_map(r, path, last_frame(r.path)),
+               "whole_process.png": lambda r, path: figures.whole_process_indices(process, path)}
+    drawn, skipped = [], []
+    for name, title, draw in FIGURES:
+        path = os.path.join(folder, name)
+        try:
+            drawn.append((name, title, special.get(name, draw)(run, path)))
+        except (figures.Skip, KeyError, IndexError, ValueError) as reason:
+            # A missing column (KeyError) means a layout this script does not know: say so, go on.
+            why = reason if isinstance(reason, figures.Skip) else "unexpected data layout (%s: %s)" % (
+                type(reason).__name__, reason)
+            skipped.append("%s: %s" % (title, why))
+            if os.path.exists(path):
+                os.remove(path)  # no stale figure of an earlier report
+    return drawn, skipped
+
+
+def whole_process_tables(md, page, process):
+    """The per-stage indices and their correlation with the surface index (docs/report.md)."""
+    if not process.stages or not process.has_indices():
+        return
+    header, rows = process.table()
+    add_table(md, page, "Whole process", header, rows,
+              "Per damage stage the internal indices next to the surface one: AE events and their rate, the "
+              "scalar moment summed from the start of loading to the stage's end, fjdem's b of the stage, the "
+              "source types; the anisotropies of all contacts interpolated at the stage's end strain (/fabric); "
+              "the DIC strain spread S at the stage's end and its growth over the stage (/dic_stages); each where the "
+              "run has the data.")
+    correlations = process.correlations()
+    if correlations:
+        add_table(md, page, "Internal against surface indices",
+                  ["internal index", "DIC evaluations", "Pearson r with S", "Spearman rho with S"], correlations,
+                  process.correlation_method(), level=3)
 
 
 def main():
@@ -126,23 +165,13 @@ def main():
     folder = args.output or os.path.splitext(args.run)[0] + "_report"
     os.makedirs(folder, exist_ok=True)
 
-    drawn, skipped = [], []
-    for name, title, draw in FIGURES:
-        path = os.path.join(folder, name)
-        try:
-            if draw is None:
-                caption = figures.damage_map(run, path, last_frame(args.run))
-            else:
-                caption = draw(run, path)
-            drawn.append((name, title, caption))
-        except (figures.Skip, KeyError, IndexError, ValueError) as reason:
-            # A missing column (KeyError) means a layout this script does not know: say so, go on.
-            why = reason if isinstance(reason, figures.Skip) else "unexpected data layout (%s: %s)" % (
-                type(reason).__name__, reason)
-            skipped.append("%s: %s" % (title, why))
-            if os.path.exists(path):
-                os.remove(path)  # no stale figure of an earlier report
-
+    process = WholeProcess(run)
+    b_values = seismology.BValues(run)
+    drawn, skipped = draw_figures(run, folder, process)
+    if process.stages and process.has_indices():
+        skipped += process.missing
+    if run.table("ae_events") is not None and b_values.missing:
+        skipped.insert(0, "AE b-values in the results and damage-stage tables: %s" % b_values.missing)
     if run.curve_analysis() is None:
         skipped.insert(0, "Results and damage stages: the file has no /curve_analysis (the run %s before the end of "
                           "loading, or had no loading stage)" % ("was stopped" if not run.closed else "ended"))
@@ -152,8 +181,10 @@ def main():
         run.meta.get("threads", "?"), run.meta.get("time", "?"))
     stage_header = ["stage", "name", "axial strain [%]", "deviator [MPa]", "cracks"]
     if run.table("ae_events") is not None:
-        stage_header += ["AE events", "b-value"]
-    results, stages = results_table(run), stage_rows(run)
+        stage_header.append("AE events")
+    if not b_values.missing:
+        stage_header.append(b_values.stage_header())
+    results, stages = results_table(run, b_values), stage_rows(run, b_values)
 
     md = ["# fjdem report: %s" % title, "", meta, ""]
     page = ["<!DOCTYPE html>", "<html><head><meta charset=\"utf-8\"><title>%s</title>" % html.escape(title),
@@ -161,11 +192,10 @@ def main():
             "td,th{border:1px solid #ccc;padding:2px 8px}img{max-width:100%}</style></head><body>",
             "<h1>fjdem report: %s</h1>" % html.escape(title), "<p>%s</p>" % html.escape(meta)]
     if results:
-        md += ["## Results", ""] + markdown_table(["quantity", "value", "unit"], results) + [""]
-        page += ["<h2>Results</h2>"] + html_table(["quantity", "value", "unit"], results)
+        add_table(md, page, "Results", ["quantity", "value", "unit"], results)
     if stages:
-        md += ["## Damage stages", ""] + markdown_table(stage_header, stages) + [""]
-        page += ["<h2>Damage stages</h2>"] + html_table(stage_header, stages)
+        add_table(md, page, "Damage stages", stage_header, stages)
+    whole_process_tables(md, page, process)
     md += ["## Figures", ""]
     page += ["<h2>Figures</h2>"]
     for name, fig_title, caption in drawn:

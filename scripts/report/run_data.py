@@ -1,10 +1,17 @@
 """Reading one fjdem run file (layout: docs/output.md) into numpy arrays for the report."""
+import math
+
 import h5py
 import numpy as np
 
 # analysis/curve.cpp, damage_stage_names(): the six stages in order (docs/damage-stages.md).
 STAGE_NAMES = ["compaction", "elastic (early)", "elastic (middle)", "elastic (late)",
                "accelerated cracking", "post-peak failure"]
+
+
+def number(value, scale=1.0, digits=4):
+    """A value of the file as text, "-" where it is missing or not finite."""
+    return "-" if value is None or not math.isfinite(value) else ("%." + str(digits) + "g") % (value / scale)
 
 
 def open_run(path):
@@ -74,16 +81,23 @@ class Run:
         t = self.table("curve_analysis")
         return {k: float(v[0]) for k, v in t.items()} if t is not None else None
 
-    def loading_series(self):
-        """The time-series rows of the axial loading stage (all rows when there is no analysis)."""
-        ts = self.table("time_series")
-        if ts is None:
+    def loading_rows(self, name):
+        """The rows of a table with `step` and `axial_strain` that belong to the axial loading stage (all
+        rows when there is no analysis), or None. A confined test's last confining sample shares the
+        loading's first step; its strain is the confinement's, so it is left out."""
+        t = self.table(name)
+        if t is None:
             return None
         analysis = self.curve_analysis()
-        keep = np.ones(len(ts["step"]), dtype=bool)
+        keep = np.ones(len(t["step"]), dtype=bool)
         if analysis is not None:
-            keep = ts["step"] >= analysis["start_step"]
-        return {k: v[keep] for k, v in ts.items()}
+            start = analysis["start_step"]
+            keep = (t["step"] > start) | ((t["step"] == start) & (t["axial_strain"] == 0))
+        return {k: v[keep] for k, v in t.items()}
+
+    def loading_series(self):
+        """The time-series rows of the axial loading stage."""
+        return self.loading_rows("time_series")
 
     def stages(self):
         """The six damage stages as a list of dicts (number, name, bounds, cracks), or []."""

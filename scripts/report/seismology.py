@@ -1,70 +1,104 @@
-"""Gutenberg-Richter statistics of an AE catalogue (spec: acoustic-emission.md, Catalogue statistics).
+"""The Gutenberg-Richter statistics of a run as fjdem computed them (analysis/bvalue.cpp), and the words
+they are shown with.
 
-log10 N(>= M) = a - b M. b by the maximum-likelihood estimate of Aki and Utsu,
-b = log10(e) / (mean(M) - (Mc - dM/2)) over the events with M >= Mc, Mc by maximum curvature
-(the centre of the fullest histogram bin), with the standard error of Shi and Bolt,
-sigma_b = 2.30 b^2 sqrt(sum (M - mean M)^2 / (n (n - 1))).
+fjdem writes them into the run file at the end of the run: /ae_magnitudes (the histogram),
+/ae_b_values (one row per estimate: estimator, window, Mc, b, its Shi-Bolt error) and /ae_b_windows
+(the sliding windows); docs/output.md. The report reads them and estimates nothing itself, so that
+its b-values are those of the run summary and of `fjdem ae`, worded as they word them
+(analysis/bvalue.cpp, b_window_name and describe_b).
 """
 import math
 
-import numpy as np
+from run_data import STAGE_NAMES
 
-BIN = 0.1  # magnitude bin dM
-
-
-def histogram(magnitudes, bin_width=BIN):
-    """Bin centres and counts of finite magnitudes, bins aligned on multiples of bin_width."""
-    m = magnitudes[np.isfinite(magnitudes)]
-    if len(m) == 0:
-        return np.zeros(0), np.zeros(0)
-    lo = math.floor(m.min() / bin_width + 0.5) * bin_width
-    hi = math.floor(m.max() / bin_width + 0.5) * bin_width
-    centres = np.arange(lo, hi + 0.5 * bin_width, bin_width)
-    index = np.clip(np.floor((m - lo) / bin_width + 0.5).astype(int), 0, len(centres) - 1)
-    return centres, np.bincount(index, minlength=len(centres))
+# analysis/bvalue.hpp: BEstimator, the window codes, kMinEventsForB.
+MAX_LIKELIHOOD, LEAST_SQUARES = 1, 2
+WHOLE_CATALOGUE, BEFORE_PEAK = -1, 0  # 1..6: a damage stage, with the whole catalogue's Mc
+ESTIMATOR_NAMES = {MAX_LIKELIHOOD: "maximum likelihood", LEAST_SQUARES: "least squares"}
+MIN_EVENTS = 10
 
 
-def magnitude_of_completeness(magnitudes, bin_width=BIN):
-    centres, counts = histogram(magnitudes, bin_width)
-    return float(centres[np.argmax(counts)]) if len(counts) else float("nan")
+def window_name(window):
+    if window == WHOLE_CATALOGUE:
+        return "whole catalogue"
+    if window == BEFORE_PEAK:
+        return "before the peak (stages 1-5, own Mc)"
+    named = 1 <= window <= len(STAGE_NAMES)
+    return "stage %d" % window + (" " + STAGE_NAMES[window - 1] if named else "")
 
 
-def b_value(magnitudes, bin_width=BIN, mc=None):
-    """dict with b, sigma (Shi-Bolt), a, mc, n (events >= Mc); b NaN with fewer than 2 events."""
-    m = magnitudes[np.isfinite(magnitudes)]
-    if mc is None:
-        mc = magnitude_of_completeness(m, bin_width)
-    above = m[m >= mc - 1e-9]  # bin centres are rounded multiples of dM
-    n = len(above)
-    result = {"mc": mc, "n": n, "b": float("nan"), "sigma": float("nan"), "a": float("nan")}
-    if n < 2:
-        return result
-    spread = above.mean() - (mc - 0.5 * bin_width)
-    if spread <= 0:
-        return result
-    b = math.log10(math.e) / spread
-    result["b"] = b
-    result["sigma"] = 2.30 * b * b * math.sqrt(((above - above.mean()) ** 2).sum() / (n * (n - 1)))
-    result["a"] = math.log10(n) + b * mc
-    return result
+def b_text(estimate):
+    """A maximum-likelihood b in a table whose header names its estimator, Mc and error."""
+    if estimate is None or not math.isfinite(estimate["b"]):
+        return "-"
+    return "%.3f +- %.3f" % (estimate["b"], estimate["b_error"])
 
 
-def least_squares_b(magnitudes, mc, bin_width=BIN):
-    """Second estimate: straight line through log10 N(>= M) over the bins at or above Mc."""
-    centres, counts = histogram(magnitudes, bin_width)
-    cumulative = counts[::-1].cumsum()[::-1]
-    use = (centres >= mc - 1e-9) & (cumulative > 0)
-    if use.sum() < 2:
-        return float("nan")
-    slope, _ = np.polyfit(centres[use], np.log10(cumulative[use]), 1)
-    return -slope
+def describe(estimate):
+    """The value with its uncertainty and Mc, as the run summary and `fjdem ae` print it."""
+    mc, b, events = estimate["mc"], estimate["b"], int(estimate["events"])
+    if not math.isfinite(mc):
+        return "- (no event with a magnitude)"
+    if estimate["estimator"] == LEAST_SQUARES:
+        if math.isfinite(b):
+            return "%.3f (no error estimate; fit over the bins >= Mc %.2f)" % (b, mc)
+        return "- (fewer than 3 bins >= Mc %.2f)" % mc
+    if math.isfinite(b):
+        return "%.3f +- %.3f (Shi-Bolt standard error; Mc %.2f by maximum curvature, %d events >= Mc)" % (
+            b, estimate["b_error"], mc, events)
+    return "- (%d events >= Mc %.2f, fewer than %d)" % (events, mc, MIN_EVENTS)
 
 
-def sliding_b(magnitudes, window, step):
-    """b over windows of `window` events moved by `step` (events in time order): list of
-    (index of the window's last event, b, sigma)."""
-    out = []
-    for end in range(window, len(magnitudes) + 1, step):
-        r = b_value(magnitudes[end - window:end])
-        out.append((end - 1, r["b"], r["sigma"]))
-    return out
+def window_and_estimator(estimate):
+    return "%s, %s" % (window_name(estimate["window"]), ESTIMATOR_NAMES[estimate["estimator"]])
+
+
+def label(estimate):
+    """As `fjdem ae` and the run summary label it (analysis/bvalue.cpp, b_line)."""
+    return "b, " + window_and_estimator(estimate)
+
+
+class BValues:
+    """The AE statistics tables of one run. `missing` says why there are none (None when there are)."""
+
+    def __init__(self, run):
+        self.rows = run.table("ae_b_values")
+        self.windows = run.table("ae_b_windows")
+        self.magnitudes = run.table("ae_magnitudes")
+        self.window_events = int(run.parameter("acoustic_emission.window_events", 0))
+        self.bin = float(run.parameter("acoustic_emission.magnitude_bin", 0.1))
+        self.missing = None
+        if "ae_events" not in run.tables:
+            self.missing = "no /ae_events (acoustic emission off: acoustic_emission.enabled)"
+        elif self.rows is None:
+            self.missing = ("the file has no /ae_b_values: fjdem writes the AE statistics when a run ends, and this "
+                            "run did not end (killed, or written by an older fjdem); the report does not recompute "
+                            "them (`fjdem ae RUN.h5` does, from the catalogue)")
+
+    def estimate(self, estimator, window):
+        """One row of /ae_b_values as a dict, or None."""
+        if self.rows is None:
+            return None
+        for k in range(len(self.rows["estimator"])):
+            if int(self.rows["estimator"][k]) == estimator and int(self.rows["window"][k]) == window:
+                return {c: float(v[k]) for c, v in self.rows.items()}
+        return None
+
+    def headline(self):
+        """The whole catalogue's two estimates and the one before the peak, in the summary's order."""
+        found = [self.estimate(MAX_LIKELIHOOD, WHOLE_CATALOGUE), self.estimate(LEAST_SQUARES, WHOLE_CATALOGUE),
+                 self.estimate(MAX_LIKELIHOOD, BEFORE_PEAK)]
+        return [e for e in found if e is not None]
+
+    def stage(self, number):
+        return self.estimate(MAX_LIKELIHOOD, number)
+
+    def stage_header(self):
+        """The per-stage b column's header: estimator, Mc, uncertainty."""
+        whole = self.estimate(MAX_LIKELIHOOD, WHOLE_CATALOGUE)
+        mc = "%.2f " % whole["mc"] if whole is not None and math.isfinite(whole["mc"]) else ""
+        return "b (maximum likelihood, Mc %sof the whole catalogue, +- Shi-Bolt)" % mc
+
+    def sliding_window_name(self):
+        """As `fjdem ae` names its windows (analysis/bvalue.cpp, analyse_catalogue: moved by a tenth)."""
+        return "sliding windows of %d events >= Mc (shift %d)" % (self.window_events, max(1, self.window_events // 10))

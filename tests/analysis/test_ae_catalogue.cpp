@@ -229,7 +229,7 @@ TEST_CASE("catalogue statistics: b per stage, sliding windows and source types p
   CHECK(s.windows.front().first_event == 0);
   CHECK(s.windows.back().last_event == 1199);
   const std::string text = format_ae_statistics(s);
-  CHECK_THAT(text, Catch::Contains("b (Aki-Utsu"));
+  CHECK_THAT(text, Catch::Contains("b, whole catalogue, maximum likelihood: "));
   CHECK_THAT(text, Catch::Contains("post-peak failure"));
 }
 
@@ -303,4 +303,94 @@ TEST_CASE("b before the peak uses its own Mc: a pile of capped post-peak events 
   CHECK(std::fabs(s.pre_peak.b - 1.0) < 2 * s.pre_peak.error);  // 95 % band of one draw
   CHECK(s.capped == 600);
   CHECK(s.capped_crack_share == Approx(18000.0 / 27000.0));
+}
+
+namespace {
+
+// The fits of a table's rows as analyse_catalogue made them: every value the same double (NaN
+// where there is no fit), since the table is written from those very numbers.
+void check_rows(const std::map<std::string, std::vector<double>>& table, const std::vector<std::string>& columns,
+                const std::vector<std::vector<double>>& rows) {
+  for (size_t c = 0; c < columns.size(); ++c) {
+    INFO("column " << columns[c]);
+    REQUIRE(table.at(columns[c]).size() == rows.size());
+    for (size_t r = 0; r < rows.size(); ++r) {
+      const double written = table.at(columns[c])[r], expected = rows[r][c];
+      INFO("row " << r << ": " << written << " against " << expected);
+      CHECK((written == expected || (std::isnan(written) && std::isnan(expected))));
+    }
+  }
+}
+
+}  // namespace
+
+TEST_CASE("each b-value row names its estimator and window and holds analyse_catalogue's fit", "[ae][bvalue]") {
+  std::vector<AeEvent> events;
+  const auto m = gutenberg_richter(1.0, -3.05, 1200, 5);
+  for (size_t k = 0; k < m.size(); ++k)  // five events in stage 1 (too few for a b), the rest in 2..6
+    events.push_back(event_with(static_cast<long>(k), m[k], kTensileSource, k < 5 ? 1 : 2 + static_cast<int>(k % 5),
+                                1e-5 * k));
+  const AeStatistics s = analyse_catalogue(events, 0.1, 200);
+  const auto estimates = b_value_estimates(s);
+  REQUIRE(estimates.size() == 9);
+  const std::vector<std::pair<int, int>> codes = {{kMaxLikelihood, kWholeCatalogue}, {kLeastSquares, kWholeCatalogue},
+                                                  {kMaxLikelihood, kBeforePeak}, {kMaxLikelihood, 1}, {kMaxLikelihood, 2},
+                                                  {kMaxLikelihood, 3}, {kMaxLikelihood, 4}, {kMaxLikelihood, 5},
+                                                  {kMaxLikelihood, 6}};
+  for (size_t k = 0; k < codes.size(); ++k) {
+    CHECK(estimates[k].estimator == codes[k].first);
+    CHECK(estimates[k].window == codes[k].second);
+  }
+  const auto whole = b_value_row(estimates[0]), squares = b_value_row(estimates[1]);
+  CHECK(whole == std::vector<double>{1, -1, s.mc, s.max_likelihood.b, s.max_likelihood.error, s.max_likelihood.a,
+                                     static_cast<double>(s.max_likelihood.events)});
+  CHECK(squares[3] == s.least_squares.b);
+  CHECK(std::isnan(squares[4]));  // least squares has no standard error
+  CHECK(b_value_row(estimates[2])[2] == s.pre_peak.mc);
+  for (int stage = 1; stage <= 6; ++stage) {
+    const auto row = b_value_row(estimates[2 + stage]);
+    CHECK(row[2] == s.mc);  // per stage with the whole catalogue's Mc
+    CHECK(row[6] == s.stages[stage].b.events);
+    if (stage == 1) CHECK(std::isnan(row[3]));
+    else CHECK(row[3] == s.stages[stage].b.b);
+  }
+  REQUIRE(!s.windows.empty());
+  CHECK(b_window_row(s.windows.back())[6] == s.windows.back().b.b);
+
+  CHECK_THAT(b_line(estimates[0]), Catch::StartsWith("b, whole catalogue, maximum likelihood: ") &&
+                                       Catch::Contains("Shi-Bolt standard error; Mc -3.00"));
+  CHECK_THAT(b_line(estimates[1]), Catch::Contains("least squares: ") && Catch::Contains("no error estimate"));
+  CHECK_THAT(b_line(estimates[3]), Catch::Contains("stage 1 compaction") && Catch::Contains("fewer than 10"));
+  // The run summary and `fjdem ae` print the same lines.
+  for (const auto& text : {format_ae_summary(s), format_ae_statistics(s)})
+    for (int k = 0; k < 3; ++k) CHECK_THAT(text, Catch::Contains(b_line(estimates[k])));
+}
+
+TEST_CASE("a run writes the b-values, windows and magnitudes that analyse_catalogue finds in its catalogue",
+          "[ae][bvalue][output]") {
+  const auto path = fjdem::testing::scratch("bvalue_tables_run.h5");
+  const std::string scene = std::string(FJDEM_SOURCE_DIR) + "/scenes/tests/small_bonded_2d.toml";
+  const auto run = fjdem::testing::run_command(std::string(FJDEM_BINARY) + " run " + scene +
+                                               " --quiet --set acoustic_emission.enabled=true"
+                                               " --set acoustic_emission.window_events=40 -o " + path.string());
+  INFO(run.output);
+  REQUIRE(run.code == 0);
+  // The damage stages are known only at the end: the catalogue as written then, analysed again.
+  const auto events = ae_events_from_columns(read_table(path.string(), "ae_events"));
+  const AeStatistics s = analyse_catalogue(events, 0.1, 40);
+  REQUIRE(s.windows.size() > 5);  // the scene gives ~140 events above Mc: several windows of 40
+  std::vector<std::vector<double>> b_rows, window_rows, magnitude_rows;
+  long staged_fits = 0;
+  for (const auto& e : b_value_estimates(s)) {
+    b_rows.push_back(b_value_row(e));
+    staged_fits += e.window >= 1 && e.fit.valid;
+  }
+  CHECK(staged_fits >= 3);  // stages with a b, so that the stage column is tested
+  for (const auto& w : s.windows) window_rows.push_back(b_window_row(w));
+  for (const auto& b : s.magnitudes) magnitude_rows.push_back(magnitude_row(b));
+  check_rows(read_table(path.string(), "ae_b_values"), b_value_columns(), b_rows);
+  check_rows(read_table(path.string(), "ae_b_windows"), b_window_columns(), window_rows);
+  check_rows(read_table(path.string(), "ae_magnitudes"), magnitude_columns(), magnitude_rows);
+  // The run's printed summary says the same.
+  CHECK_THAT(run.output, Catch::Contains("AE " + b_line(b_value_estimates(s)[0])));
 }

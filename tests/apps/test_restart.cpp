@@ -381,7 +381,8 @@ TEST_CASE("an unwritable output or checkpoint path, or a full disk, exits 2 befo
   CHECK_FALSE(fs::exists(out));
 
   // A frame every step of a loading at a crawl: petabytes, more than any disk has free.
-  r = timed("--output " + out.string() + " --set output.frame_interval=1 --set loading.platen_speed=1e-9");
+  r = timed("--output " + out.string() + " --set output.frame_interval=1 --set loading.platen_speed=1e-9"
+            " --set loading.platen_control='\"constant\"'");
   CHECK(r.code == 2);
   CHECK_THAT(r.output, Catch::Contains(out.string()) && Catch::Contains("MB are free"));
   CHECK_FALSE(fs::exists(out));
