@@ -77,6 +77,7 @@ const Key kKeys[] = {
     {FJDEM_KEY(specimen.max_relax_steps), at_least(0)},
     {FJDEM_KEY(specimen.relax_force_ratio), above(0)},
     {FJDEM_KEY(specimen.locked_in_stress), at_least(0), "Pa"},
+    {FJDEM_KEY(specimen.packing_modulus), at_least(0), "Pa"},
     {FJDEM_KEY(specimen.remove_floaters)},
     {FJDEM_KEY(specimen.load_from)},
 

@@ -23,6 +23,7 @@ struct SpecimenParams {
   int max_relax_steps = 40000;      // relaxation after growth
   double relax_force_ratio = 1e-3;  // stop when mean unbalanced / mean contact force is below
   double locked_in_stress = 1e5;    // Pa, walls servo to this isotropic stress while relaxing; 0 = fixed walls
+  double packing_modulus = 0.0;     // Pa, E* of the packing's contacts; 0 = material.effective_modulus
   bool remove_floaters = false;
   std::string load_from;            // an HDF5 file with a packed specimen to reuse
 };

@@ -143,9 +143,10 @@ SpecimenData pack_specimen(const Scene& scene, Progress& progress) {
   };
   scale_radii(s0);
 
-  // Frictionless, damped, inside frictionless walls.
+  // Frictionless, damped, inside frictionless walls. Its own modulus when the scene names one, so
+  // that a calibration's changes of E* do not change the specimen it fits.
   SimulationConfig config;
-  config.law.modulus = scene.material.effective_modulus;
+  config.law.modulus = sp.packing_modulus > 0 ? sp.packing_modulus : scene.material.effective_modulus;
   config.law.stiffness_ratio = scene.material.stiffness_ratio;
   config.law.radius_multiplier = scene.material.radius_multiplier;
   config.law.friction = 0.0;

@@ -260,9 +260,9 @@ mode = "uniaxial"
     INFO(key);
     CHECK(n == 1);
   }
-  // every key of scene.hpp: 57 of the core, 3 of the adaptive loading, 3 of [fabric], 9 of
+  // every key of scene.hpp: 57 of the core, 3 of the adaptive loading and specimen.packing_modulus, 3 of [fabric], 9 of
   // [acoustic_emission], 16 of [membrane], [dic] and loading.lateral, 3 of [checkpoint], 3 of [faults]
-  CHECK(resolved.size() == 57 + 3 + 3 + 9 + 16 + 3 + 3);
+  CHECK(resolved.size() == 57 + 4 + 3 + 9 + 16 + 3 + 3);
   for (const char* key : {"title", "dimension", "seed", "specimen.shape", "specimen.load_from",
                           "material.radius_multiplier", "damping.viscous", "time.gravity",
                           "walls.lateral_friction", "loading.quasi_static_limit",
