@@ -148,16 +148,17 @@ AeStatistics analyse_catalogue(const std::vector<AeEvent>& events, double bin, i
   s.least_squares = b_value_least_squares(s.magnitudes, s.mc);
 
   std::vector<double> before_peak;
-  long cracks = 0, capped_cracks = 0;
+  long cracks = 0, beyond_cracks = 0;
   for (const auto& e : events) {
     if (e.damage_stage >= 1 && e.damage_stage <= 5 && e.m0 > 0) before_peak.push_back(e.mw);
     cracks += e.tension_cracks + e.shear_cracks;
-    if (e.sources >= kAeMaxSources - 1) {  // a crack with two new sources closes an event at 31
-      ++s.capped;
-      capped_cracks += e.tension_cracks + e.shear_cracks;
+    s.largest_sources = std::max(s.largest_sources, e.sources);
+    if (e.sources > kAeFormerSourceLimit) {
+      ++s.beyond_former_limit;
+      beyond_cracks += e.tension_cracks + e.shear_cracks;
     }
   }
-  s.capped_crack_share = cracks > 0 ? static_cast<double>(capped_cracks) / cracks : 0.0;
+  s.beyond_former_limit_crack_share = cracks > 0 ? static_cast<double>(beyond_cracks) / cracks : 0.0;
   s.pre_peak = b_value_max_likelihood(before_peak, completeness_magnitude(magnitude_histogram(before_peak, bin)), bin);
 
   std::vector<double> r;
@@ -313,9 +314,9 @@ std::string format_ae_summary(const AeStatistics& s) {
   std::snprintf(line, sizeof line, "  %-32s %.1f / %.1f / %.1f %%\n", "AE tensile / shear / compressive", share(s.tensile, s.events),
                 share(s.shear, s.events), share(s.compressive, s.events));
   o << line;
-  const std::string capped_label = "AE events at " + std::to_string(kAeMaxSources) + " sources";
-  std::snprintf(line, sizeof line, "  %-32s %ld (%.1f %% of the cracks)\n", capped_label.c_str(), s.capped,
-                100.0 * s.capped_crack_share);
+  const std::string beyond_label = "AE events over " + std::to_string(kAeFormerSourceLimit) + " sources";
+  std::snprintf(line, sizeof line, "  %-32s %ld (%.1f %% of the cracks; largest %d)\n", beyond_label.c_str(),
+                s.beyond_former_limit, 100.0 * s.beyond_former_limit_crack_share, s.largest_sources);
   o << line;
   return o.str();
 }
@@ -331,8 +332,11 @@ std::string format_ae_statistics(const AeStatistics& s) {
   }
   for (const auto& e : b_value_estimates(s))
     if (e.window <= kBeforePeak) o << "  " << b_line(e) << "\n";
-  std::snprintf(line, sizeof line, "  events at the limit of %d source particles (kAeMaxSources): %ld, holding %.1f %% of the cracks\n",
-                kAeMaxSources, s.capped, 100.0 * s.capped_crack_share);
+  std::snprintf(line, sizeof line,
+                "  events of more than %d source particles (the store's former limit, which cut them): %ld, holding "
+                "%.1f %% of the cracks; the largest has %d\n",
+                kAeFormerSourceLimit, s.beyond_former_limit, 100.0 * s.beyond_former_limit_crack_share,
+                s.largest_sources);
   o << line;
   std::snprintf(line, sizeof line, "  sources: tensile %ld (%.1f %%), shear %ld (%.1f %%), compressive %ld (%.1f %%)\n",
                 s.tensile, share(s.tensile, s.events), s.shear, share(s.shear, s.events), s.compressive,

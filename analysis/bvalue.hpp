@@ -70,13 +70,13 @@ struct AeStatistics {
   double mc = 0;
   BValueFit max_likelihood, least_squares;
   // Before the peak (stages 1-5), with its own Mc: the precursor catalogue, free of the
-  // post-peak cascade whose events run into the source-particle limit.
+  // post-peak cascade of large events.
   BValueFit pre_peak;
-  // Events at the source-particle limit (kAeMaxSources, or one less: a crack that brings two new
-  // sources closes an event of 31), and their share of the cracks:
-  // where they are many, events are cut at that size and the large magnitudes pile up.
-  long capped = 0;
-  double capped_crack_share = 0;
+  // Events of more source particles than the store's former fixed limit (kAeFormerSourceLimit):
+  // the ones it would have cut, and their share of the cracks; and the largest event's sources.
+  long beyond_former_limit = 0;
+  double beyond_former_limit_crack_share = 0;
+  int largest_sources = 0;
   long tensile = 0, shear = 0, compressive = 0;
   std::vector<MagnitudeBin> magnitudes;
   std::vector<WindowBValue> windows;  // windows of `window` events with M >= Mc, shifted by window / 10

@@ -4,9 +4,14 @@
 
 namespace fjdem {
 
-// Source particles per event, and force-carrying contacts per source particle with a stored F0
-// (touching disks rarely exceed 8, spheres 16).
-constexpr int kAeMaxSources = 32;
+// Source particles per event: the store starts with room for kAeInitialSources per event and
+// doubles it whenever an event needs more, so no event is ever cut at a size. Force-carrying
+// contacts per source particle with a stored F0 are bounded (touching disks rarely exceed 8,
+// spheres 16).
+constexpr int kAeInitialSources = 32;
+// Until 2026-12 the store had a fixed 32 sources per event and split larger events; the
+// catalogue statistics still count the events beyond it (analysis/bvalue.hpp).
+constexpr int kAeFormerSourceLimit = 32;
 template <int Dim>
 constexpr int kAeMaxPartners = Dim == 2 ? 16 : 32;
 
@@ -18,6 +23,7 @@ struct AeParams {
   int duration_steps = 40;           // window D after an event's last crack (duration = steps)
   double s_wave_speed = 0.0;         // m/s; > 0: window = r_merge / v_s in steps (duration = s_wave)
   int event_capacity = 1024;         // events held on the device at once (active + not yet drained)
+  int initial_sources = kAeInitialSources;  // source particles per event the store starts with (grows on demand)
 };
 
 // One finished event as the device hands it over. Tensor in N m (2D: N m per metre of thickness).

@@ -72,34 +72,47 @@ void merge_cracks_into_events(const AeEventStore<Dim>& ev, const AeParams& param
   const int crack_capacity = cb.capacity;
   Kokkos::parallel_for("ae_merge_cracks", Kokkos::RangePolicy<>(0, 1), KOKKOS_LAMBDA(int) {
     auto& counter = ev.counters;
-    if (counter(d::kOverflow) != 0) return;  // the host stops the run at its next drain
-    // Close: an event is active while fewer than window_steps steps have passed since its last crack.
-    int kept = 0;
-    for (int i = 0; i < counter(d::kActive); ++i) {
-      const int s = ev.active_list(i);
-      if (step - ev.last_crack_step(s) >= ev.window_steps(s)) {
-        ev.finished_list(counter(d::kFinished)++) = s;
-      } else {
-        ev.active_list(kept++) = s;
-      }
+    auto& pause = ev.merge_pause;
+    if (counter(d::kOverflow) != 0) {  // the host stops the run at its next drain
+      pause(d::kSourcesNeeded) = 0;
+      return;
     }
-    counter(d::kActive) = kept;
-
-    const int recorded = cb.count() < crack_capacity ? cb.count() : crack_capacity;
-    const int from = static_cast<int>(counter(d::kCrackCursor));
-    const int n = recorded - from;
-    for (int k = 0; k < n; ++k) {
-      const int slot = from + k;
-      int j = k;
-      while (j > 0 && crack_before<Dim>(cb, slot, ev.crack_order(j - 1))) {
-        ev.crack_order(j) = ev.crack_order(j - 1);
-        --j;
+    int first = 0, n = 0;
+    if (pause(d::kSourcesNeeded) > 0) {
+      // Again after the host grew the store: the closing and the sort were done, go on from the
+      // crack that paused.
+      pause(d::kSourcesNeeded) = 0;
+      first = static_cast<int>(pause(d::kCracksMerged));
+      n = static_cast<int>(pause(d::kCracksSorted));
+    } else {
+      // Close: an event is active while fewer than window_steps steps have passed since its last crack.
+      int kept = 0;
+      for (int i = 0; i < counter(d::kActive); ++i) {
+        const int s = ev.active_list(i);
+        if (step - ev.last_crack_step(s) >= ev.window_steps(s)) {
+          ev.finished_list(counter(d::kFinished)++) = s;
+        } else {
+          ev.active_list(kept++) = s;
+        }
       }
-      ev.crack_order(j) = slot;
-    }
-    counter(d::kCrackCursor) = recorded;
+      counter(d::kActive) = kept;
 
-    for (int k = 0; k < n; ++k) {
+      const int recorded = cb.count() < crack_capacity ? cb.count() : crack_capacity;
+      const int from = static_cast<int>(counter(d::kCrackCursor));
+      n = recorded - from;
+      for (int k = 0; k < n; ++k) {
+        const int slot = from + k;
+        int j = k;
+        while (j > 0 && crack_before<Dim>(cb, slot, ev.crack_order(j - 1))) {
+          ev.crack_order(j) = ev.crack_order(j - 1);
+          --j;
+        }
+        ev.crack_order(j) = slot;
+      }
+      counter(d::kCrackCursor) = recorded;
+    }
+
+    for (int k = first; k < n; ++k) {
       const int c = ev.crack_order(k);
       const int a = cb.where(c, 0), b = cb.where(c, 1);
       const double reach = params.merge_radius_factor * compat::max(radius(a), radius(b));
@@ -121,15 +134,14 @@ void merge_cracks_into_events(const AeEventStore<Dim>& ev, const AeParams& param
           nearest = d2;
         }
       }
-      // A full event (its source particles would pass kAeMaxSources) closes here; the crack
-      // starts a new event at the same place.
-      if (target >= 0 && ev.source_count(target) + new_sources<Dim>(ev, target, a, b) > kAeMaxSources) {
-        int kept_open = 0;
-        for (int i = 0; i < counter(d::kActive); ++i)
-          if (ev.active_list(i) != target) ev.active_list(kept_open++) = ev.active_list(i);
-        counter(d::kActive) = kept_open;
-        ev.finished_list(counter(d::kFinished)++) = target;
-        target = -1;
+      if (target >= 0) {
+        const int needed = ev.source_count(target) + new_sources<Dim>(ev, target, a, b);
+        if (needed > ev.max_sources) {
+          pause(d::kSourcesNeeded) = needed;  // the host makes room and launches the merge again
+          pause(d::kCracksMerged) = k;
+          pause(d::kCracksSorted) = n;
+          return;
+        }
       }
       if (target < 0) {
         if (counter(d::kFree) == 0) {
@@ -172,64 +184,89 @@ void accumulate_moment_tensors(const AeEventStore<Dim>& ev, const Particles<Dim>
   constexpr int kPartners = kAeMaxPartners<Dim>;
   auto x = p.x;
   auto radius = p.radius;
-  Kokkos::parallel_for("ae_source_tensors", ev.capacity * kAeMaxSources, KOKKOS_LAMBDA(int item) {
-    const int i = item / kAeMaxSources, k = item % kAeMaxSources;
+  using Team = Kokkos::TeamPolicy<>::member_type;
+  Kokkos::parallel_for("ae_event_tensors", Kokkos::TeamPolicy<>(ev.capacity, Kokkos::AUTO),
+                       KOKKOS_LAMBDA(const Team& team) {
+    const int i = team.league_rank();
     if (i >= ev.counters(d::kActive)) return;
     const int s = ev.active_list(i);
-    if (k >= ev.source_count(s)) return;
-    const int src = ev.source(s, k);
     const double cracks = ev.tension_cracks(s) + ev.shear_cracks(s);
     Vec<Dim> centre;
     for (int q = 0; q < Dim; ++q) centre[q] = ev.position_sum(s, q) / cracks;
-    double m[kAeTensorSize] = {0, 0, 0, 0, 0, 0};
-    const int stored = ev.partner_count(s, k);
-    unsigned long long matched = 0;  // bit j: stored contact j is still listed
-    for (int e = cs.particle_start(src); e < cs.particle_start(src + 1); ++e) {
-      const int c = cs.particle_entries(e) >> 1;
-      const bool is_second = cs.particle_entries(e) & 1;
-      const int other = is_second ? cs.first(c) : cs.second(c);
-      Vec<Dim> df = load<Dim>(cs.force_on_second, c);
-      if (is_second) df = -df;
-      for (int j = 0; j < stored; ++j) {
-        if (ev.partner(s, k * kPartners + j) != other) continue;
-        for (int q = 0; q < Dim; ++q) df[q] -= ev.reference_force(s, k * kPartners + j, q);
-        matched |= 1ull << j;
-        break;
+    Kokkos::parallel_for(Kokkos::TeamThreadRange(team, ev.source_count(s)), [&](int k) {
+      const int src = ev.source(s, k);
+      double m[kAeTensorSize] = {0, 0, 0, 0, 0, 0};
+      const int stored = ev.partner_count(s, k);
+      unsigned long long matched = 0;  // bit j: stored contact j is still listed
+      for (int e = cs.particle_start(src); e < cs.particle_start(src + 1); ++e) {
+        const int c = cs.particle_entries(e) >> 1;
+        const bool is_second = cs.particle_entries(e) & 1;
+        const int other = is_second ? cs.first(c) : cs.second(c);
+        Vec<Dim> df = load<Dim>(cs.force_on_second, c);
+        if (is_second) df = -df;
+        for (int j = 0; j < stored; ++j) {
+          if (ev.partner(s, k * kPartners + j) != other) continue;
+          for (int q = 0; q < Dim; ++q) df[q] -= ev.reference_force(s, k * kPartners + j, q);
+          matched |= 1ull << j;
+          break;
+        }
+        const int lo = src < other ? src : other, hi = src < other ? other : src;
+        const Vec<Dim> point = d::contact_point<Dim>(load<Dim>(x, lo), radius(lo), load<Dim>(x, hi), radius(hi));
+        add_force_dipole<Dim>(df, point - centre, m);
       }
-      const int lo = src < other ? src : other, hi = src < other ? other : src;
-      const Vec<Dim> point = d::contact_point<Dim>(load<Dim>(x, lo), radius(lo), load<Dim>(x, hi), radius(hi));
-      add_force_dipole<Dim>(df, point - centre, m);
-    }
-    for (int j = 0; j < stored; ++j) {
-      if (matched & (1ull << j)) continue;
-      const int other = ev.partner(s, k * kPartners + j);
-      Vec<Dim> df;
-      for (int q = 0; q < Dim; ++q) df[q] = -ev.reference_force(s, k * kPartners + j, q);
-      const int lo = src < other ? src : other, hi = src < other ? other : src;
-      const Vec<Dim> point = d::contact_point<Dim>(load<Dim>(x, lo), radius(lo), load<Dim>(x, hi), radius(hi));
-      add_force_dipole<Dim>(df, point - centre, m);
-    }
-    for (int q = 0; q < kAeTensorSize; ++q) ev.partial(s, k, q) = m[q];
-  });
-  Kokkos::parallel_for("ae_event_tensors", ev.capacity, KOKKOS_LAMBDA(int i) {
-    if (i >= ev.counters(d::kActive)) return;
-    const int s = ev.active_list(i);
-    double m[kAeTensorSize] = {0, 0, 0, 0, 0, 0};
-    for (int k = 0; k < ev.source_count(s); ++k)
-      for (int q = 0; q < kAeTensorSize; ++q) m[q] += ev.partial(s, k, q);
-    const double m0 = scalar_moment_of(m);
-    if (m0 > ev.best_m0(s)) {
-      ev.best_m0(s) = m0;
-      for (int q = 0; q < kAeTensorSize; ++q) ev.best_tensor(s, q) = m[q];
-      ev.peak_step(s) = step;
-      ev.peak_time(s) = time;
-    }
+      for (int j = 0; j < stored; ++j) {
+        if (matched & (1ull << j)) continue;
+        const int other = ev.partner(s, k * kPartners + j);
+        Vec<Dim> df;
+        for (int q = 0; q < Dim; ++q) df[q] = -ev.reference_force(s, k * kPartners + j, q);
+        const int lo = src < other ? src : other, hi = src < other ? other : src;
+        const Vec<Dim> point = d::contact_point<Dim>(load<Dim>(x, lo), radius(lo), load<Dim>(x, hi), radius(hi));
+        add_force_dipole<Dim>(df, point - centre, m);
+      }
+      for (int q = 0; q < kAeTensorSize; ++q) ev.partial(s, k, q) = m[q];
+    });
+    team.team_barrier();
+    // The partials in source order: the same sum on every backend and team size.
+    Kokkos::single(Kokkos::PerTeam(team), [&]() {
+      double m[kAeTensorSize] = {0, 0, 0, 0, 0, 0};
+      for (int k = 0; k < ev.source_count(s); ++k)
+        for (int q = 0; q < kAeTensorSize; ++q) m[q] += ev.partial(s, k, q);
+      const double m0 = scalar_moment_of(m);
+      if (m0 > ev.best_m0(s)) {
+        ev.best_m0(s) = m0;
+        for (int q = 0; q < kAeTensorSize; ++q) ev.best_tensor(s, q) = m[q];
+        ev.peak_step(s) = step;
+        ev.peak_time(s) = time;
+      }
+    });
   });
 }
 
 template <int Dim>
+void grow_sources(AeEventStore<Dim>& ev, int sources) {
+  constexpr int kPartners = kAeMaxPartners<Dim>;
+  const int before = ev.max_sources;
+  const auto all = Kokkos::ALL();
+  const auto kept = std::make_pair(0, before), kept_pairs = std::make_pair(0, before * kPartners);
+  Kokkos::View<int**> source("ae_source", ev.capacity, sources), partner_count("ae_partner_count", ev.capacity, sources);
+  Kokkos::View<int**> partner("ae_partner", ev.capacity, sources * kPartners);
+  Kokkos::View<double** [Dim]> reference_force("ae_reference_force", ev.capacity, sources * kPartners);
+  Kokkos::deep_copy(Kokkos::subview(source, all, kept), ev.source);
+  Kokkos::deep_copy(Kokkos::subview(partner_count, all, kept), ev.partner_count);
+  Kokkos::deep_copy(Kokkos::subview(partner, all, kept_pairs), ev.partner);
+  Kokkos::deep_copy(Kokkos::subview(reference_force, all, kept_pairs, all), ev.reference_force);
+  ev.source = source;
+  ev.partner_count = partner_count;
+  ev.partner = partner;
+  ev.reference_force = reference_force;
+  ev.partial = Kokkos::View<double***>("ae_partial", ev.capacity, sources, kAeTensorSize);  // made anew each step
+  ev.max_sources = sources;
+}
+
+template <int Dim>
 AcousticEmission<Dim>::AcousticEmission(const AeParams& params, int crack_capacity)
-    : params_(params), events_(params.event_capacity, crack_capacity) {
+    : params_(params), events_(params.event_capacity, params.initial_sources, crack_capacity),
+      pause_host_("ae_merge_pause_host", detail::kPauseCount) {
   detail::init_free_slots(events_, params.event_capacity);
 }
 
@@ -305,6 +342,9 @@ void AcousticEmission<Dim>::load_checkpoint(StateReader& r) {
   const auto finished = read_list("finished_list", events_.finished_list, counters(d::kFinished));
   read_list("free_list", events_.free_list, counters(d::kFree));
   const auto used = d::slots_in_use(active, finished);
+  // The writer's store had grown to this many sources per event.
+  const auto saved_sources = static_cast<int>(r.shape("source").at(1));
+  if (saved_sources > events_.max_sources) grow_sources(events_, saved_sources);
   for_each_event_field([&](const char* name, const auto& field) {
     const auto full = mirror_on_host(field);
     const auto rows = d::host_rows(full, used.size());
@@ -322,8 +362,32 @@ void AcousticEmission<Dim>::after_forces(const Particles<Dim>& p, const ContactS
                                          double dt) {
   if (new_cracks) maybe_active_ = true;
   if (!maybe_active_) return;
-  merge_cracks_into_events<Dim>(events_, params_, p, cs, cb, step, dt);
+  merge(p, cs, cb, new_cracks, step, dt);
   accumulate_moment_tensors<Dim>(events_, p, cs, step, time);
+}
+
+// Only a step with new cracks can add sources, so only then is the pause read back.
+template <int Dim>
+void AcousticEmission<Dim>::merge(const Particles<Dim>& p, const ContactStore<Dim>& cs, const CrackBuffer<Dim>& cb,
+                                  bool new_cracks, long step, double dt) {
+  merge_cracks_into_events<Dim>(events_, params_, p, cs, cb, step, dt);
+  if (!new_cracks) return;
+  for (;;) {
+    copy_to_host(pause_host_, events_.merge_pause);
+    const long needed = pause_host_(detail::kSourcesNeeded);
+    if (needed == 0) return;
+    int sources = events_.max_sources;
+    while (sources < needed) sources *= 2;
+    try {
+      grow_sources(events_, sources);
+    } catch (const std::runtime_error& e) {  // Kokkos reports a failed allocation so
+      throw RuntimeError("acoustic emission: an event needs " + std::to_string(needed) +
+                         " source particles, and the event store could not grow to " + std::to_string(sources) +
+                         " per event for acoustic_emission.event_capacity = " + std::to_string(events_.capacity) +
+                         " events (" + e.what() + "); lower event_capacity");
+    }
+    merge_cracks_into_events<Dim>(events_, params_, p, cs, cb, step, dt);
+  }
 }
 
 template <int Dim>
@@ -402,8 +466,8 @@ void AcousticEmission<Dim>::check_overflow(long bits) const {
                        std::to_string(params_.event_capacity) +
                        " events open or waiting at once; raise it (or sample more often, output.sample_interval)");
   if (bits & detail::kSourcesFull)
-    throw RuntimeError("acoustic emission: internal error, an event gathered more than " +
-                       std::to_string(kAeMaxSources) + " source particles (kAeMaxSources)");
+    throw RuntimeError("acoustic emission: internal error, a source was added to a full event (" +
+                       std::to_string(events_.max_sources) + " per event)");
   if (bits & detail::kPartnersFull)
     throw RuntimeError("acoustic emission: a source particle has more than " +
                        std::to_string(kAeMaxPartners<Dim>) + " force-carrying contacts (kAeMaxPartners)");
@@ -413,6 +477,8 @@ template void merge_cracks_into_events<2>(const AeEventStore<2>&, const AeParams
                                           const ContactStore<2>&, const CrackBuffer<2>&, long, double);
 template void merge_cracks_into_events<3>(const AeEventStore<3>&, const AeParams&, const Particles<3>&,
                                           const ContactStore<3>&, const CrackBuffer<3>&, long, double);
+template void grow_sources<2>(AeEventStore<2>&, int);
+template void grow_sources<3>(AeEventStore<3>&, int);
 template void accumulate_moment_tensors<2>(const AeEventStore<2>&, const Particles<2>&, const ContactStore<2>&, long,
                                            double);
 template void accumulate_moment_tensors<3>(const AeEventStore<3>&, const Particles<3>&, const ContactStore<3>&, long,

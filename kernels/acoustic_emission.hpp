@@ -8,10 +8,14 @@
 //   - each step, a one-thread kernel merges the step's new cracks (from the flat-joint crack
 //     buffer, sorted by first, second, element so that the merge is the same on every backend)
 //     into events, records the reference forces of new source particles, and closes events whose
-//     window has run out;
-//   - a kernel over (active event x source particle) sums the source particle's contacts in the
-//     order of its gather list into a partial tensor; a kernel over active events sums the partials
-//     in source order and keeps the tensor of the step where M0 = sqrt(sum m_j^2 / 2) is largest.
+//     window has run out. When a crack would take an event past the store's sources per event,
+//     the kernel pauses at that crack; the host doubles the store's sources per event (every slot
+//     keeps its rows) and launches the merge again, which goes on from the paused crack. So an
+//     event is never cut at a size, and the catalogue does not depend on the initial capacity;
+//   - a kernel over active events (a team each, its threads over the source particles) sums each
+//     source particle's contacts in the order of its gather list into a partial tensor, then the
+//     partials in source order, and keeps the tensor of the step where M0 = sqrt(sum m_j^2 / 2)
+//     is largest.
 //     Fixed order throughout, no floating-point atomics: Serial, OpenMP and CUDA give one catalogue.
 //   - finished events are packed into a staging array and copied to the host in one deep_copy
 //     per drain (core/ calls drain() at its sampling interval).
@@ -42,8 +46,11 @@ namespace detail {
 
 // Device counters, one View so that a drain reads them in one copy.
 enum AeCounter : int { kActive = 0, kFinished, kFree, kNextId, kCrackCursor, kOverflow, kCounterCount };
-// Overflow bits.
+// Overflow bits (kSourcesFull: a bug, the merge makes room before adding sources).
 enum AeOverflow : long { kEventsFull = 1, kSourcesFull = 2, kPartnersFull = 4 };
+// The merge's pause (never set between steps, so never checkpointed): the sources the event
+// being merged into needs (0: not paused), this step's sorted cracks merged, and their count.
+enum AeMergePause : int { kSourcesNeeded = 0, kCracksMerged, kCracksSorted, kPauseCount };
 // Fields of the staging array, one row per finished event.
 enum AeField : int {
   kId = 0, kFirstStep, kLastCrackStep, kPeakStep, kFirstTime, kPeakTime, kCentre,
@@ -87,14 +94,15 @@ template <int Dim>
 struct AeEventStore {
   static constexpr int kPartners = kAeMaxPartners<Dim>;
   Kokkos::View<long*> counters;  // detail::AeCounter
+  Kokkos::View<long*> merge_pause;  // detail::AeMergePause
   Kokkos::View<int*> active_list, finished_list, free_list;
   Kokkos::View<long*> id, first_step, last_crack_step, peak_step;
   Kokkos::View<double*> first_time, peak_time;
   Kokkos::View<int*> window_steps;           // steps the event stays open after its last crack
   Kokkos::View<double* [Dim]> position_sum;  // sum of crack positions, m
   Kokkos::View<int*> tension_cracks, shear_cracks, source_count;
-  Kokkos::View<int**> source;                // slot x kAeMaxSources: particle index
-  Kokkos::View<int**> partner_count;         // slot x kAeMaxSources
+  Kokkos::View<int**> source;                // slot x max_sources: particle index
+  Kokkos::View<int**> partner_count;         // slot x max_sources
   Kokkos::View<int**> partner;               // slot x (source * kPartners + j): particle index
   Kokkos::View<double** [Dim]> reference_force;  // same index: F0, N
   Kokkos::View<double***> partial;           // slot x source x kAeTensorSize, this step
@@ -103,25 +111,29 @@ struct AeEventStore {
   Kokkos::View<int*> crack_order;            // this step's crack slots, sorted
   Kokkos::View<double**> staging;            // finished events, detail::AeField per row
   int capacity = 0;
+  int max_sources = 0;  // source particles per event slot (grow_sources doubles it)
 
   AeEventStore() = default;
-  AeEventStore(int events, int crack_capacity)
-      : counters("ae_counters", detail::kCounterCount),
+  AeEventStore(int events, int sources, int crack_capacity)
+      : counters("ae_counters", detail::kCounterCount), merge_pause("ae_merge_pause", detail::kPauseCount),
         active_list("ae_active_list", events), finished_list("ae_finished_list", events),
         free_list("ae_free_list", events),
         id("ae_id", events), first_step("ae_first_step", events), last_crack_step("ae_last_crack_step", events),
         peak_step("ae_peak_step", events), first_time("ae_first_time", events), peak_time("ae_peak_time", events),
         window_steps("ae_window_steps", events), position_sum("ae_position_sum", events),
         tension_cracks("ae_tension_cracks", events), shear_cracks("ae_shear_cracks", events),
-        source_count("ae_source_count", events), source("ae_source", events, kAeMaxSources),
-        partner_count("ae_partner_count", events, kAeMaxSources),
-        partner("ae_partner", events, kAeMaxSources * kPartners),
-        reference_force("ae_reference_force", events, kAeMaxSources * kPartners),
-        partial("ae_partial", events, kAeMaxSources, kAeTensorSize),
+        source_count("ae_source_count", events), source("ae_source", events, sources),
+        partner_count("ae_partner_count", events, sources), partner("ae_partner", events, sources * kPartners),
+        reference_force("ae_reference_force", events, sources * kPartners),
+        partial("ae_partial", events, sources, kAeTensorSize),
         best_tensor("ae_best_tensor", events, kAeTensorSize), best_m0("ae_best_m0", events),
         crack_order("ae_crack_order", crack_capacity), staging("ae_staging", events, detail::kFieldCount),
-        capacity(events) {}
+        capacity(events), max_sources(sources) {}
 };
+
+// The store with `sources` source particles per slot (more than it has), every slot's rows kept.
+template <int Dim>
+void grow_sources(AeEventStore<Dim>& ev, int sources);
 
 // Records F0 of every force-carrying contact of particle p, as source k of event slot s.
 template <int Dim>
@@ -155,7 +167,7 @@ KOKKOS_INLINE_FUNCTION void add_source(const AeEventStore<Dim>& ev, const Contac
   const int n = ev.source_count(s);
   for (int k = 0; k < n; ++k)
     if (ev.source(s, k) == p) return;
-  if (n == kAeMaxSources) {
+  if (n == ev.max_sources) {
     ev.counters(detail::kOverflow) |= detail::kSourcesFull;
     return;
   }
@@ -234,6 +246,9 @@ class AcousticEmission {
 
  private:
   void check_overflow(long bits) const;
+  // Runs the merge, growing the store's sources per event while an event needs more.
+  void merge(const Particles<Dim>& p, const ContactStore<Dim>& cs, const CrackBuffer<Dim>& cb, bool new_cracks,
+             long step, double dt);
 
   // Calls visit(name, field) for every per-slot array that a checkpoint saves the rows in use of.
   template <class Visit>
@@ -241,6 +256,7 @@ class AcousticEmission {
 
   AeParams params_;
   AeEventStore<Dim> events_;
+  Kokkos::View<long*, Kokkos::HostSpace> pause_host_;  // merge_pause, read back after a merge with new cracks
   bool maybe_active_ = false;  // an event may be open: launch the kernels
   int peak_held_ = 0;
 };

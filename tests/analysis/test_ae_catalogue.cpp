@@ -281,28 +281,30 @@ TEST_CASE("fjdem ae shows the fabric of the loading stage only, and its last sam
   CHECK_THAT(text3, Catch::Contains("0.5000"));
 }
 
-TEST_CASE("b before the peak uses its own Mc: a pile of capped post-peak events does not hide it", "[ae][bvalue]") {
+TEST_CASE("b before the peak uses its own Mc: a pile of large post-peak events does not hide it", "[ae][bvalue]") {
   // 1000 Gutenberg-Richter events (b = 1) spread over stages 1-5, then 600 post-peak events of one
-  // large magnitude, cut at the source-particle limit: the whole catalogue's Mc lands on the pile.
+  // large magnitude and 40 source particles: the whole catalogue's Mc lands on the pile.
   std::vector<AeEvent> events;
   const auto m = gutenberg_richter(1.0, -7.05, 1000, 21);
   for (size_t k = 0; k < m.size(); ++k)
     events.push_back(event_with(static_cast<long>(k), m[k], kTensileSource, 1 + static_cast<int>(k % 5), 1e-5 * k));
   for (int k = 0; k < 600; ++k) {
     AeEvent e = event_with(1000 + k, -5.0, kShearSource, 6, 1e-2 + 1e-5 * k);
-    e.sources = kAeMaxSources;
+    e.sources = 40 + k % 2;  // over the former limit of 32
     e.shear_cracks = 30;
     events.push_back(e);
   }
-  events[0].tension_cracks = 9000;  // the capped events hold 18000 of 27000 cracks
+  events[0].tension_cracks = 9000;  // the large events hold 18000 of 27000 cracks
+  events[1].sources = kAeFormerSourceLimit;  // at the former limit, not over it
   const AeStatistics s = analyse_catalogue(events, 0.1, 200);
   CHECK(s.mc == Approx(-5.0));
   REQUIRE(s.pre_peak.valid);
   CHECK(s.pre_peak.mc == Approx(-7.0));
   CHECK(s.pre_peak.events == 1000);
   CHECK(std::fabs(s.pre_peak.b - 1.0) < 2 * s.pre_peak.error);  // 95 % band of one draw
-  CHECK(s.capped == 600);
-  CHECK(s.capped_crack_share == Approx(18000.0 / 27000.0));
+  CHECK(s.beyond_former_limit == 600);
+  CHECK(s.beyond_former_limit_crack_share == Approx(18000.0 / 27000.0));
+  CHECK(s.largest_sources == 41);
 }
 
 namespace {

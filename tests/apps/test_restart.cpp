@@ -225,8 +225,11 @@ TEST_CASE("with acoustic emission on, a run killed with SIGKILL and restarted gi
     CHECK(open > 0);
     CHECK(read_column(restored.string(), store + "active_list").size() == open);
     CHECK(read_column(restored.string(), store + "id").size() == held);
+    const auto sources = read_column(restored.string(), store + "source").size();  // held x sources per slot
+    CHECK(sources % held == 0);
+    CHECK(sources / held >= static_cast<std::size_t>(fjdem::kAeInitialSources));
     CHECK(read_column(restored.string(), store + "reference_force").size() ==
-          held * fjdem::kAeMaxSources * fjdem::kAeMaxPartners<2> * 2);
+          sources * fjdem::kAeMaxPartners<2> * 2);
     // The same run without acoustic emission takes the same steps (AE only observes), so its
     // checkpoint of step 4,800 differs by the event store and the catalogue alone. At capacity
     // (1,024 slots of 10 kB) the store made the checkpoint 25 times larger.

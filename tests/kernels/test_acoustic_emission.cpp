@@ -248,20 +248,73 @@ TEST_CASE("more events than the capacity stop the run with a clear error", "[ae]
   CHECK_THROWS_WITH(r.ae.drain(false), Catch::Contains("acoustic_emission.event_capacity = 2"));
 }
 
-TEST_CASE("an event that would pass 32 source particles closes and the crack starts a new event", "[ae][merge]") {
+namespace {
+
+// 17 cracks at one point (34 source particles), then one more that joins them (36), with the
+// forces changed between: one event, whatever room the store starts with. With `checkpoint`, the
+// store is saved after the first step and the rest runs on a store restored from it.
+std::vector<AeEventRecord> one_large_event(int initial_sources, const std::string& checkpoint = "") {
+  auto forces = [](HandBuilt& h, double scale) {
+    for (int k = 0; k + 1 < 40; ++k) h.set_force(k, k + 1, scale * (1.0 + k), 0.5 - scale * k);
+  };
+  std::vector<HandBuilt::CrackSpec> many;
+  for (int k = 0; k < 17; ++k) many.push_back(crack(2 * k, 2 * k + 1, 1.0 + 0.01 * k));
+  AeParams params;
+  params.initial_sources = initial_sources;
   HandBuilt h(row_of(40));
-  Runner r(h, AeParams{});
-  std::vector<HandBuilt::CrackSpec> many;  // 17 cracks at one point: 34 source particles
-  for (int k = 0; k < 17; ++k) many.push_back(crack(2 * k, 2 * k + 1, 1.0));
+  forces(h, 1.0);
+  Runner r(h, params);
   r.step(1, many);
-  r.step(2, {crack(34, 35, 1.0)});  // joins the new event, not the closed one
-  const auto events = r.all();
-  REQUIRE(events.size() == 2);
-  CHECK(events[0].sources == kAeMaxSources);
-  CHECK(cracks_of(events[0]) == 16);
-  CHECK(events[1].sources == 4);
-  CHECK(cracks_of(events[1]) == 2);
-  CHECK(events[0].last_crack_step == 1);
+  if (checkpoint.empty()) {
+    forces(h, -0.25);
+    r.step(2, {crack(34, 35, 1.0)});
+    r.step(3);
+    return r.all();
+  }
+  {
+    CheckpointWriter w(checkpoint);
+    {
+      auto group = w.group("acoustic_emission");
+      r.ae.save_checkpoint(w);
+    }
+    w.commit();
+  }
+  Runner restarted(h, params);  // the same particles and crack buffer, the events from the file
+  {
+    CheckpointReader reader(checkpoint);
+    auto group = reader.group("acoustic_emission");
+    CHECK(reader.shape("source").at(1) >= 34);  // the grown store was saved as it was
+    restarted.ae.load_checkpoint(reader);
+  }
+  forces(h, -0.25);
+  restarted.step(2, {crack(34, 35, 1.0)});
+  restarted.step(3);
+  return restarted.all();
+}
+
+}  // namespace
+
+TEST_CASE("an event that needs more source particles than the store holds gets them: the store grows and the "
+          "catalogue does not depend on its initial room",
+          "[ae][merge]") {
+  const auto reference = one_large_event(64);  // never grows
+  REQUIRE(reference.size() == 1);
+  CHECK(reference[0].sources == 36);
+  CHECK(cracks_of(reference[0]) == 18);
+  CHECK(reference[0].last_crack_step == 2);
+  CHECK(reference[0].m0 > 0.0);
+  const std::string grown_file = fjdem::testing::scratch("ae_grown.ckpt.h5").string();
+  // 32 grows once within step 1 (to 64); 2 grows four times; the restored store grows on load.
+  for (const auto& events : {one_large_event(kAeInitialSources), one_large_event(2), one_large_event(2, grown_file)}) {
+    REQUIRE(events.size() == 1);
+    const AeEventRecord &a = events[0], &b = reference[0];
+    CHECK(a.sources == b.sources);
+    CHECK(a.tension_cracks == b.tension_cracks);
+    CHECK(a.peak_step == b.peak_step);
+    CHECK(a.m0 == b.m0);  // the same sums in the same order: to the bit
+    for (int q = 0; q < kAeTensorSize; ++q) CHECK(a.tensor[q] == b.tensor[q]);
+    for (int q = 0; q < 3; ++q) CHECK(a.centre[q] == b.centre[q]);
+  }
 }
 
 TEST_CASE("a checkpoint of the event store holds one row per slot in use, and the events restored from it go on as "
@@ -324,7 +377,7 @@ TEST_CASE("a checkpoint of the event store holds one row per slot in use, and th
     CHECK(r.shape("finished_list") == std::vector<std::uint64_t>{1});  // C
     CHECK(r.shape("id") == std::vector<std::uint64_t>{2});
     CHECK(r.shape("reference_force") ==
-          std::vector<std::uint64_t>{2, kAeMaxSources * kAeMaxPartners<2>, 2});
+          std::vector<std::uint64_t>{2, kAeInitialSources * kAeMaxPartners<2>, 2});
     restarted.ae.load_checkpoint(r);
   }
   for (long s = kCheckpointStep + 1; s <= kLastStep; ++s) {
