@@ -291,7 +291,7 @@ void LaboratoryTest<Dim>::reference() {
 }
 
 template <int Dim>
-SpecimenMeasure LaboratoryTest<Dim>::sample() {
+typename LaboratoryTest<Dim>::Sampled LaboratoryTest<Dim>::sample() {
   const ProfilingRegion region(kOutputRegion);
   recorder_.drain_cracks();
   const auto m = measure();
@@ -299,9 +299,9 @@ SpecimenMeasure LaboratoryTest<Dim>::sample() {
   axial_strain_ = (height0_ - m.height) / height0_;
   lateral_strain_ = particle_lateral_strain<Dim>(particles_, x_reference_);
   volumetric_strain_ = axial_strain_ + (Dim - 1) * lateral_strain_;  // small strains
-  recorder_.sample(m, e, axial_strain_, lateral_strain_, volumetric_strain_);
+  const double unbalanced = recorder_.sample(m, e, axial_strain_, lateral_strain_, volumetric_strain_);
   if (surface_) surface_->sample(recorder_.out(), sim_, axial_strain_, m, recorder_.loading_stage());
-  return m;
+  return {m, unbalanced};
 }
 
 template <int Dim>
@@ -320,10 +320,10 @@ void LaboratoryTest<Dim>::confine() {
     sim_.finish_step();
     after_step(s);
     if (s % scene_.output.sample_interval != 0) continue;
-    const auto m = sample();
+    const auto [m, unbalanced] = sample();
     const double tol = ld.confinement_tolerance * target;
     if (std::fabs(m.axial_stress - target) < tol && std::fabs(m.lateral_stress - target) < tol &&
-        sim_.unbalanced_force_ratio() < ld.quasi_static_limit) {
+        unbalanced < ld.quasi_static_limit) {
       progress_.end();
       return;
     }
@@ -389,7 +389,7 @@ void LaboratoryTest<Dim>::load() {
     after_step(s);
     if (surface_) surface_->after_loading_step(s, particles_, sim_, recorder_.out());
     if (s % scene_.output.sample_interval != 0) continue;
-    const auto m = sample();
+    const auto [m, unbalanced] = sample();
     const double deviator = m.axial_stress - m.lateral_stress;
     const double cracks = summary_.tension_cracks + summary_.shear_cracks - cracks_before;
     if (cracks > 0 && summary_.first_crack_strain < 0) summary_.first_crack_strain = axial_strain_;
@@ -400,7 +400,7 @@ void LaboratoryTest<Dim>::load() {
     curve.push_back({axial_strain_, lateral_strain_, volumetric_strain_, deviator, cracks});
     curve_steps.push_back(sim_.step_count());
     curve_times.push_back(sim_.time());
-    loading_.curve_unbalanced.push_back(sim_.unbalanced_force_ratio());
+    loading_.curve_unbalanced.push_back(unbalanced);
     if (deviator > peak) {
       peak = deviator;
       strain_at_peak = axial_strain_;

@@ -95,8 +95,12 @@ class LaboratoryTest {
   // Progress line and particle frames (output.frame_interval; 0: first and last only).
   void after_step(long stage_step);
   void reference();
-  // One row of the time series; returns the measures.
-  SpecimenMeasure sample();
+  // One row of the time series; returns the measures and the unbalanced-force ratio it wrote.
+  struct Sampled {
+    SpecimenMeasure measure;
+    double unbalanced_force_ratio;
+  };
+  Sampled sample();
 
   // Both platens toward the centre at `speed`.
   void set_platen_speed(double speed);

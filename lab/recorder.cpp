@@ -109,16 +109,17 @@ void Recorder<Dim>::drain_cracks() {
 }
 
 template <int Dim>
-void Recorder<Dim>::sample(const SpecimenMeasure& m, const EnergyBalance& e, double axial_strain,
-                           double lateral_strain, double volumetric_strain) {
+double Recorder<Dim>::sample(const SpecimenMeasure& m, const EnergyBalance& e, double axial_strain,
+                             double lateral_strain, double volumetric_strain) {
   if (scene_.flat_joint.enabled) summary_.bonds_intact = sim_.joint_counts().bonded_elements;
   const double work_scale = std::max({std::fabs(e.wall_work), e.stored(), 1e-300});
+  const double unbalanced = sim_.unbalanced_force_ratio();
   out_->append_row("time_series",
                    {static_cast<double>(sim_.step_count()), sim_.time(), axial_strain, lateral_strain,
                     volumetric_strain, m.axial_stress, m.lateral_stress, m.axial_stress - m.lateral_stress,
                     static_cast<double>(summary_.bonds_intact), static_cast<double>(summary_.tension_cracks),
                     static_cast<double>(summary_.shear_cracks), e.kinetic, e.elastic, e.slip_and_viscous, e.damping,
-                    e.bond_breakage, e.wall_work, e.error() / work_scale, sim_.unbalanced_force_ratio(),
+                    e.bond_breakage, e.wall_work, e.error() / work_scale, unbalanced,
                     sim_.coordination(), platen_speed(sim_.walls())});
   if (++rows_ % 50 == 0) out_->flush();
   if (fabric_ && rows_ % scene_.fabric.interval == 0) write_fabric_row(axial_strain);
@@ -126,6 +127,7 @@ void Recorder<Dim>::sample(const SpecimenMeasure& m, const EnergyBalance& e, dou
     if (loading_stage_) ae_->strain().add(sim_.step_count(), axial_strain);
     record_acoustic_emission(false);
   }
+  return unbalanced;
 }
 
 template <int Dim>

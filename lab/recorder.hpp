@@ -65,8 +65,9 @@ class Recorder {
   // The joints of this frame into /joint_frames; returns how many.
   std::uint64_t write_joint_rows();
   void drain_cracks();
-  // One row of the time series, with the fabric and acoustic-emission rows due with it.
-  void sample(const SpecimenMeasure& m, const EnergyBalance& e, double axial_strain, double lateral_strain,
+  // One row of the time series, with the fabric and acoustic-emission rows due with it; returns
+  // the unbalanced-force ratio of the row.
+  double sample(const SpecimenMeasure& m, const EnergyBalance& e, double axial_strain, double lateral_strain,
               double volumetric_strain);
   // The start of the loading stage: fabric trace and AE strains count from here.
   void begin_loading();
