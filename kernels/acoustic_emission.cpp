@@ -3,6 +3,7 @@
 #include "kernels/acoustic_emission.hpp"
 
 #include <algorithm>
+#include <new>
 #include <string>
 #include <vector>
 
@@ -380,7 +381,7 @@ void AcousticEmission<Dim>::merge(const Particles<Dim>& p, const ContactStore<Di
     while (sources < needed) sources *= 2;
     try {
       grow_sources(events_, sources);
-    } catch (const std::runtime_error& e) {  // Kokkos reports a failed allocation so
+    } catch (const std::bad_alloc& e) {  // Kokkos's RawMemoryAllocationFailure is one
       throw RuntimeError("acoustic emission: an event needs " + std::to_string(needed) +
                          " source particles, and the event store could not grow to " + std::to_string(sources) +
                          " per event for acoustic_emission.event_capacity = " + std::to_string(events_.capacity) +
