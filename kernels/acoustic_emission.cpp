@@ -137,7 +137,7 @@ void merge_cracks_into_events(const AeEventStore<Dim>& ev, const AeParams& param
       }
       if (target >= 0) {
         const int needed = ev.source_count(target) + new_sources<Dim>(ev, target, a, b);
-        if (needed > ev.max_sources) {
+        if (needed > ev.max_sources()) {
           pause(d::kSourcesNeeded) = needed;  // the host makes room and launches the merge again
           pause(d::kCracksMerged) = k;
           pause(d::kCracksSorted) = n;
@@ -246,7 +246,7 @@ void accumulate_moment_tensors(const AeEventStore<Dim>& ev, const Particles<Dim>
 template <int Dim>
 void grow_sources(AeEventStore<Dim>& ev, int sources) {
   constexpr int kPartners = kAeMaxPartners<Dim>;
-  const int before = ev.max_sources;
+  const int before = ev.max_sources();
   const auto all = Kokkos::ALL();
   const auto kept = std::make_pair(0, before), kept_pairs = std::make_pair(0, before * kPartners);
   Kokkos::View<int**> source("ae_source", ev.capacity, sources), partner_count("ae_partner_count", ev.capacity, sources);
@@ -261,7 +261,6 @@ void grow_sources(AeEventStore<Dim>& ev, int sources) {
   ev.partner = partner;
   ev.reference_force = reference_force;
   ev.partial = Kokkos::View<double***>("ae_partial", ev.capacity, sources, kAeTensorSize);  // made anew each step
-  ev.max_sources = sources;
 }
 
 template <int Dim>
@@ -345,7 +344,7 @@ void AcousticEmission<Dim>::load_checkpoint(StateReader& r) {
   const auto used = d::slots_in_use(active, finished);
   // The writer's store had grown to this many sources per event.
   const auto saved_sources = static_cast<int>(r.shape("source").at(1));
-  if (saved_sources > events_.max_sources) grow_sources(events_, saved_sources);
+  if (saved_sources > events_.max_sources()) grow_sources(events_, saved_sources);
   for_each_event_field([&](const char* name, const auto& field) {
     const auto full = mirror_on_host(field);
     const auto rows = d::host_rows(full, used.size());
@@ -377,7 +376,7 @@ void AcousticEmission<Dim>::merge(const Particles<Dim>& p, const ContactStore<Di
     copy_to_host(pause_host_, events_.merge_pause);
     const long needed = pause_host_(detail::kSourcesNeeded);
     if (needed == 0) return;
-    int sources = events_.max_sources;
+    int sources = events_.max_sources();
     while (sources < needed) sources *= 2;
     try {
       grow_sources(events_, sources);
@@ -468,7 +467,7 @@ void AcousticEmission<Dim>::check_overflow(long bits) const {
                        " events open or waiting at once; raise it (or sample more often, output.sample_interval)");
   if (bits & detail::kSourcesFull)
     throw RuntimeError("acoustic emission: internal error, a source was added to a full event (" +
-                       std::to_string(events_.max_sources) + " per event)");
+                       std::to_string(events_.max_sources()) + " per event)");
   if (bits & detail::kPartnersFull)
     throw RuntimeError("acoustic emission: a source particle has more than " +
                        std::to_string(kAeMaxPartners<Dim>) + " force-carrying contacts (kAeMaxPartners)");

@@ -111,7 +111,8 @@ struct AeEventStore {
   Kokkos::View<int*> crack_order;            // this step's crack slots, sorted
   Kokkos::View<double**> staging;            // finished events, detail::AeField per row
   int capacity = 0;
-  int max_sources = 0;  // source particles per event slot (grow_sources doubles it)
+  // Source particles per event slot (grow_sources doubles it).
+  KOKKOS_INLINE_FUNCTION int max_sources() const { return static_cast<int>(source.extent(1)); }
 
   AeEventStore() = default;
   AeEventStore(int events, int sources, int crack_capacity)
@@ -128,7 +129,7 @@ struct AeEventStore {
         partial("ae_partial", events, sources, kAeTensorSize),
         best_tensor("ae_best_tensor", events, kAeTensorSize), best_m0("ae_best_m0", events),
         crack_order("ae_crack_order", crack_capacity), staging("ae_staging", events, detail::kFieldCount),
-        capacity(events), max_sources(sources) {}
+        capacity(events) {}
 };
 
 // The store with `sources` source particles per slot (more than it has), every slot's rows kept.
@@ -167,7 +168,7 @@ KOKKOS_INLINE_FUNCTION void add_source(const AeEventStore<Dim>& ev, const Contac
   const int n = ev.source_count(s);
   for (int k = 0; k < n; ++k)
     if (ev.source(s, k) == p) return;
-  if (n == ev.max_sources) {
+  if (n == ev.max_sources()) {
     ev.counters(detail::kOverflow) |= detail::kSourcesFull;
     return;
   }
