@@ -25,6 +25,16 @@ FlatJointStore<Dim> allocate_flat_joints(int contacts, int elements) {
   return j;
 }
 
+// Contacts per work item of the force kernel. On the host, a batch's joints first form their
+// motion (square roots and divisions that their elements wait for) and then run their element
+// loops, so that the chains of different joints overlap; the batch's losses are then summed in
+// contact order, as one contact per item sums them. A GPU thread takes one contact.
+#if defined(KOKKOS_ENABLE_CUDA) || defined(KOKKOS_ENABLE_HIP) || defined(KOKKOS_ENABLE_SYCL)
+constexpr int kJointBatch = 1;
+#else
+constexpr int kJointBatch = 32;
+#endif
+
 template <int Dim>
 void compute_contacts_with_joints(const Particles<Dim>& p, const ContactStore<Dim>& s, const FlatJointStore<Dim>& joints,
                                   const CrackBuffer<Dim>& cracks, const FlatJointLaw& fj, const ContactLaw& law,
@@ -34,59 +44,84 @@ void compute_contacts_with_joints(const Particles<Dim>& p, const ContactStore<Di
   auto force = s.force_on_second; auto m_first = s.moment_on_first; auto m_second = s.moment_on_second;
   auto energy = s.elastic_energy; auto touching = s.touching;
   const ElementTable table = element_table(fj);
-  Kokkos::parallel_reduce("flat_joint_contacts", s.count, KOKKOS_LAMBDA(int c, DissipationSums& lost) {
-    const int a = first(c), b = second(c);
-    const Vec<Dim> xa = load<Dim>(x, a), xb = load<Dim>(x, b);
-    const bool joint = joints.is_joint(c);
-    if (!joint) {
-      // Most listed pairs that are not joints are apart with no shear spring: nothing acts
-      // (linear_contact_law's own shortcut), so neither velocities nor the contact point are needed.
-      const Vec<Dim> fs = load<Dim>(shear, c);
-      if (dot(fs, fs) == 0.0 && norm(xb - xa) - radius(a) - radius(b) >= 0.0) {
-        store<Dim>(force, c, Vec<Dim>::zero());
-        store<kSpinDim<Dim>>(m_first, c, Spin<Dim>::zero());
-        store<kSpinDim<Dim>>(m_second, c, Spin<Dim>::zero());
-        energy(c) = 0.0;
-        touching(c) = 0;
-        return;
-      }
-    }
-    const Spin<Dim> wa = load<kSpinDim<Dim>>(omega, a), wb = load<kSpinDim<Dim>>(omega, b);
-    const auto g = pair_geometry<Dim>(xa, load<Dim>(v, a), wa, radius(a), xb, load<Dim>(v, b), wb, radius(b));
-    Vec<Dim> f_b;
-    Spin<Dim> m_a, m_b;
-    if (joint) {
-      Vec<Dim> t1 = Vec<Dim>::zero();
-      if constexpr (Dim == 3) t1 = Vec<3>{{joints.frame(c, 0), joints.frame(c, 1), joints.frame(c, 2)}};
-      const ElementAccess<Dim> elem(joints, cracks, c, a, b, step, time);
-      const auto out = flat_joint_step<Dim>(fj, table, xa, wa, radius(a), xb, wb, radius(b), g, dt, t1, elem);
-      if constexpr (Dim == 3)
-        for (int k = 0; k < 3; ++k) joints.frame(c, k) = t1[k];
-      f_b = out.force_on_b;
-      m_a = out.moment_on_a;
-      m_b = out.moment_on_b;
+  const int count = s.count, batches = (count + kJointBatch - 1) / kJointBatch;
+  Kokkos::parallel_reduce("flat_joint_contacts", batches, KOKKOS_LAMBDA(int batch, DissipationSums& lost) {
+    const int begin = batch * kJointBatch, end = compat::min(begin + kJointBatch, count);
+    DissipationSums contact_lost[kJointBatch];
+    // The joints of the batch whose elements are still to run, with what they need.
+    struct Pending {
+      int c, a, b;
+      Vec<Dim> xa, xb, t1;
+      PairGeometry<Dim> g;
+      JointMotion<Dim> m;
+    } pending[kJointBatch];
+    int pending_count = 0;
+    auto store_result = [&](int c, const Vec<Dim>& f_b, const Spin<Dim>& m_a, const Spin<Dim>& m_b) {
+      store<Dim>(force, c, f_b);
+      store<kSpinDim<Dim>>(m_first, c, m_a);
+      store<kSpinDim<Dim>>(m_second, c, m_b);
+    };
+    auto finish_joint = [&](int c, const JointStep<Dim>& out) {
+      store_result(c, out.force_on_b, out.moment_on_a, out.moment_on_b);
       if (out.separated) energy(c) = 0.0;  // a joint's own energy: store_joint_energies
       touching(c) = out.touching ? 1 : 0;
-      lost += out.lost;
       if (out.separated) joints.is_joint(c) = 0;  // spec: a fully broken, open joint is deleted
       // The linear shear history of a joint stays at the zero its installation wrote, so that a
       // deleted joint's contact starts without one.
-    } else {
-      Vec<Dim> fs = load<Dim>(shear, c);
-      const auto f = linear_pair_force<Dim>(g, xa, radius(a), mass(a), xb, radius(b), mass(b), law, dt, fs);
-      store<Dim>(shear, c, fs);
-      f_b = f.contact.on_b;
-      m_a = f.moment_on_a;
-      m_b = f.moment_on_b;
-      energy(c) = f.contact.elastic_energy;
-      touching(c) = f.contact.touching ? 1 : 0;
-      DissipationSums d;
-      d.v[kSlipLoss] = f.contact.dissipated;
-      lost += d;
+      contact_lost[c - begin] = out.lost;
+    };
+    for (int c = begin; c < end; ++c) {
+      const int a = first(c), b = second(c);
+      const Vec<Dim> xa = load<Dim>(x, a), xb = load<Dim>(x, b);
+      const bool joint = joints.is_joint(c);
+      if (!joint) {
+        // Most listed pairs that are not joints are apart with no shear spring: nothing acts
+        // (linear_contact_law's own shortcut), so neither velocities nor the contact point are needed.
+        const Vec<Dim> fs = load<Dim>(shear, c);
+        if (dot(fs, fs) == 0.0 && norm(xb - xa) - radius(a) - radius(b) >= 0.0) {
+          store_result(c, Vec<Dim>::zero(), Spin<Dim>::zero(), Spin<Dim>::zero());
+          energy(c) = 0.0;
+          touching(c) = 0;
+          continue;
+        }
+      }
+      const Spin<Dim> wa = load<kSpinDim<Dim>>(omega, a), wb = load<kSpinDim<Dim>>(omega, b);
+      const auto g = pair_geometry<Dim>(xa, load<Dim>(v, a), wa, radius(a), xb, load<Dim>(v, b), wb, radius(b));
+      if (joint) {
+        const JointScales scales = joint_scales<Dim>(fj, radius(a), radius(b));
+        if (fj.separation_gap > 0.0 && g.gap > fj.separation_gap) {
+          const ElementAccess<Dim> elem(joints, cracks, c, a, b, step, time);
+          finish_joint(c, tear_off_joint<Dim>(fj, table, scales, g, elem));
+          continue;
+        }
+        Pending& j = pending[pending_count++];
+        j.c = c;
+        j.a = a;
+        j.b = b;
+        j.xa = xa;
+        j.xb = xb;
+        j.g = g;
+        j.t1 = Vec<Dim>::zero();
+        if constexpr (Dim == 3) j.t1 = Vec<3>{{joints.frame(c, 0), joints.frame(c, 1), joints.frame(c, 2)}};
+        j.m = joint_motion<Dim>(fj, scales, wa, wb, g, dt, j.t1);
+        if constexpr (Dim == 3)
+          for (int k = 0; k < 3; ++k) joints.frame(c, k) = j.t1[k];
+      } else {
+        Vec<Dim> fs = load<Dim>(shear, c);
+        const auto f = linear_pair_force<Dim>(g, xa, radius(a), mass(a), xb, radius(b), mass(b), law, dt, fs);
+        store<Dim>(shear, c, fs);
+        store_result(c, f.contact.on_b, f.moment_on_a, f.moment_on_b);
+        energy(c) = f.contact.elastic_energy;
+        touching(c) = f.contact.touching ? 1 : 0;
+        contact_lost[c - begin].v[kSlipLoss] = f.contact.dissipated;
+      }
     }
-    store<Dim>(force, c, f_b);
-    store<kSpinDim<Dim>>(m_first, c, m_a);
-    store<kSpinDim<Dim>>(m_second, c, m_b);
+    for (int k = 0; k < pending_count; ++k) {
+      const Pending& j = pending[k];
+      const ElementAccess<Dim> elem(joints, cracks, j.c, j.a, j.b, step, time);
+      finish_joint(j.c, joint_elements<Dim>(fj, table, j.m, j.xa, j.xb, j.g, j.t1, elem));
+    }
+    for (int c = begin; c < end; ++c) lost += contact_lost[c - begin];
   }, Kokkos::Sum<DissipationSums, Kokkos::DefaultExecutionSpace::memory_space>(total));
 }
 

@@ -257,8 +257,80 @@ KOKKOS_INLINE_FUNCTION JointScales joint_scales(const FlatJointLaw& law, double 
   return j;
 }
 
-// Advances one flat joint by one step. Element arrays are accessed through `elem`, which offers
-// state(e), gap(e), normal(e), shear(e, k) and on_crack(e, type, position).
+// The step's relative motion of a joint's two surfaces in its frame (t1, t2, n), and the
+// joint's scales: everything its elements need. Computing it is a chain of square roots and
+// divisions that the elements wait for, so the host kernel forms it for a batch of joints first
+// and then runs their element loops: the chains of different joints overlap.
+template <int Dim>
+struct JointMotion {
+  JointScales scales;
+  Vec<Dim> t2;
+  double du_n, du_t[2], bend[2], twist;  // shear step along t1, t2; opening per unit offset along t1, t2; twist about n
+};
+
+// t1 is advanced by the mean spin here.
+template <int Dim>
+KOKKOS_FORCEINLINE_FUNCTION JointMotion<Dim> joint_motion(const FlatJointLaw& law, const JointScales& scales,
+                                                          const Spin<Dim>& wa, const Spin<Dim>& wb,
+                                                          const PairGeometry<Dim>& g, double dt, Vec<Dim>& t1) {
+  JointMotion<Dim> m;
+  m.scales = scales;
+  const Vec<Dim>& n = g.normal;
+  const Spin<Dim> dtheta = dt * (wb - wa);
+  if constexpr (Dim == 3) t1 += dt * cross(0.5 * (wa + wb), t1);
+  joint_frame<Dim>(n, t1, m.t2);
+  const Vec<Dim> du = dt * g.relative_velocity;
+  m.du_n = dot(du, n);
+  m.du_t[0] = dot(du, t1);
+  m.du_t[1] = 0.0;
+  m.twist = 0.0;
+  if constexpr (Dim == 3) {
+    m.du_t[1] = dot(du, m.t2);
+    const Vec<3> n_x_dtheta = cross(n, dtheta);
+    m.bend[0] = dot(t1, n_x_dtheta);
+    m.bend[1] = dot(m.t2, n_x_dtheta);
+    if (law.twist) m.twist = dot(dtheta, n);
+  } else {
+    m.bend[0] = -dtheta[0];
+    m.bend[1] = 0.0;
+  }
+  return m;
+}
+
+// A joint whose surfaces are further apart than any joint was installed: no interface is left.
+template <int Dim, class Elements>
+KOKKOS_INLINE_FUNCTION JointStep<Dim> tear_off_joint(const FlatJointLaw& law, const ElementTable& table,
+                                                     const JointScales& scales, const PairGeometry<Dim>& g,
+                                                     const Elements& elem) {
+  JointStep<Dim> out;
+  const double rbar = scales.rbar, inverse_kn = scales.inverse_kn, inverse_ks = scales.inverse_ks;
+  const int count = law.element_count(Dim);
+  // Element gaps follow the relative rotation, so after large rolling a bonded element can still
+  // read "closed"; it is torn off here, in tension.
+  for (int e = 0; e < count; ++e) {
+    // The energy its springs held the step before is released: by the bond, or lost as slip.
+    double area, offset[2];
+    element_geometry<Dim>(law, table, e, rbar, area, offset);
+    const double fs[2] = {elem.shear(e, 0), Dim == 3 ? elem.shear(e, 1) : 0.0};
+    const double held = spring_energy(elem.normal(e), fs, inverse_kn, inverse_ks, 1.0 / area);
+    if (elem.state(e) == kBonded) {
+      elem.state(e) = kUnbonded;
+      elem.on_crack(e, kTensionCrack, g.point);
+      out.lost.v[kCracksFormed] += 1.0;
+      out.lost.v[kBreakageLoss] += held;
+    } else {
+      out.lost.v[kSlipLoss] += held;
+    }
+    elem.normal(e) = 0.0;
+    for (int k = 0; k < Dim - 1; ++k) elem.shear(e, k) = 0.0;
+  }
+  out.separated = true;
+  return out;
+}
+
+// Advances one flat joint's elements by one step, with its motion m, and sums their forces.
+// Element arrays are accessed through `elem`, which offers state(e), gap(e), normal(e),
+// shear(e, k) and on_crack(e, type, position).
 //
 // The element loop works in the joint frame (t1, t2, n), right-handed with t2 = n x t1: an
 // element at offset re = o0 t1 + o1 t2 opens by du.n + o0 (t1 . (n x dtheta)) + o1 (t2 . (n x
@@ -266,59 +338,16 @@ KOKKOS_INLINE_FUNCTION JointScales joint_scales(const FlatJointLaw& law, double 
 // o1 fs0) n to the moment. So each element costs a few multiply-adds; the vectors are formed once
 // per joint. 2D is the same with t1 = t = z x n and o1 = 0 (n x dtheta along -t: -dtheta).
 template <int Dim, class Elements>
-KOKKOS_FORCEINLINE_FUNCTION JointStep<Dim> flat_joint_step(const FlatJointLaw& law, const ElementTable& table,
-                                                      const Vec<Dim>& xa, const Spin<Dim>& wa, double ra,
-                                                      const Vec<Dim>& xb, const Spin<Dim>& wb, double rb,
-                                                      const PairGeometry<Dim>& g, double dt, Vec<Dim>& t1,
-                                                      const Elements& elem) {
+KOKKOS_FORCEINLINE_FUNCTION JointStep<Dim> joint_elements(const FlatJointLaw& law, const ElementTable& table,
+                                                          const JointMotion<Dim>& m, const Vec<Dim>& xa,
+                                                          const Vec<Dim>& xb, const PairGeometry<Dim>& g,
+                                                          const Vec<Dim>& t1, const Elements& elem) {
   JointStep<Dim> out;
   const Vec<Dim>& n = g.normal;
-  const JointScales scales = joint_scales<Dim>(law, ra, rb);
-  const double rbar = scales.rbar, area_scale = scales.area_scale, inverse_area_scale = scales.inverse_area_scale;
-  const double kn = scales.kn, ks = scales.ks, inverse_kn = scales.inverse_kn, inverse_ks = scales.inverse_ks;
-  const int count = law.element_count(Dim);
-  if (law.separation_gap > 0.0 && g.gap > law.separation_gap) {
-    // The surfaces are further apart than any joint was installed: no interface is left. Element
-    // gaps follow the relative rotation, so after large rolling a bonded element can still read
-    // "closed"; it is torn off here, in tension.
-    for (int e = 0; e < count; ++e) {
-      // The energy its springs held the step before is released: by the bond, or lost as slip.
-      double area, offset[2];
-      element_geometry<Dim>(law, table, e, rbar, area, offset);
-      const double fs[2] = {elem.shear(e, 0), Dim == 3 ? elem.shear(e, 1) : 0.0};
-      const double held = spring_energy(elem.normal(e), fs, inverse_kn, inverse_ks, 1.0 / area);
-      if (elem.state(e) == kBonded) {
-        elem.state(e) = kUnbonded;
-        elem.on_crack(e, kTensionCrack, g.point);
-        out.lost.v[kCracksFormed] += 1.0;
-        out.lost.v[kBreakageLoss] += held;
-      } else {
-        out.lost.v[kSlipLoss] += held;
-      }
-      elem.normal(e) = 0.0;
-      for (int k = 0; k < Dim - 1; ++k) elem.shear(e, k) = 0.0;
-    }
-    out.separated = true;
-    return out;
-  }
-  const Spin<Dim> dtheta = dt * (wb - wa);
-  if constexpr (Dim == 3) t1 += dt * cross(0.5 * (wa + wb), t1);
-  Vec<Dim> t2;
-  joint_frame<Dim>(n, t1, t2);
-  const Vec<Dim> du = dt * g.relative_velocity;
-  const double du_n = dot(du, n);
-  double du_t[2] = {dot(du, t1), 0.0};  // shear step along t1, t2
-  double bend[2], twist = 0.0;          // opening per unit offset along t1, t2; twist about n
-  if constexpr (Dim == 3) {
-    du_t[1] = dot(du, t2);
-    const Vec<3> n_x_dtheta = cross(n, dtheta);
-    bend[0] = dot(t1, n_x_dtheta);
-    bend[1] = dot(t2, n_x_dtheta);
-    if (law.twist) twist = dot(dtheta, n);
-  } else {
-    bend[0] = -dtheta[0];
-    bend[1] = 0.0;
-  }
+  const Vec<Dim>& t2 = m.t2;
+  const double rbar = m.scales.rbar, area_scale = m.scales.area_scale, inverse_area_scale = m.scales.inverse_area_scale;
+  const double kn = m.scales.kn, ks = m.scales.ks, inverse_kn = m.scales.inverse_kn, inverse_ks = m.scales.inverse_ks;
+  const double du_n = m.du_n, du_t[2] = {m.du_t[0], m.du_t[1]}, bend[2] = {m.bend[0], m.bend[1]}, twist = m.twist;
 
   // Sums over the elements, in the joint frame: force (along n, t1, t2) and moment (t1, t2, n).
   // 2D has no t2 component (fs[1] would stay +0): it is left out, which changes no bit.
@@ -396,6 +425,20 @@ KOKKOS_FORCEINLINE_FUNCTION JointStep<Dim> flat_joint_step(const FlatJointLaw& l
   out.moment_on_a = cross(g.point - xa, -out.force_on_b) - element_moment;
   out.separated = all_unbonded && g.gap > 0.0 && all_open;
   return out;
+}
+
+// Advances one flat joint by one step (spec: flat-joint.md). Element arrays are accessed through
+// `elem`, which offers state(e), gap(e), normal(e), shear(e, k) and on_crack(e, type, position).
+template <int Dim, class Elements>
+KOKKOS_FORCEINLINE_FUNCTION JointStep<Dim> flat_joint_step(const FlatJointLaw& law, const ElementTable& table,
+                                                           const Vec<Dim>& xa, const Spin<Dim>& wa, double ra,
+                                                           const Vec<Dim>& xb, const Spin<Dim>& wb, double rb,
+                                                           const PairGeometry<Dim>& g, double dt, Vec<Dim>& t1,
+                                                           const Elements& elem) {
+  const JointScales scales = joint_scales<Dim>(law, ra, rb);
+  if (law.separation_gap > 0.0 && g.gap > law.separation_gap) return tear_off_joint<Dim>(law, table, scales, g, elem);
+  const JointMotion<Dim> m = joint_motion<Dim>(law, scales, wa, wb, g, dt, t1);
+  return joint_elements<Dim>(law, table, m, xa, xb, g, t1, elem);
 }
 
 // Elastic energy held by a joint's elements (J), from the forces its last step left: the step
