@@ -89,7 +89,7 @@ void compute_contacts_with_joints(const Particles<Dim>& p, const ContactStore<Di
       const auto g = pair_geometry<Dim>(xa, load<Dim>(v, a), wa, radius(a), xb, load<Dim>(v, b), wb, radius(b));
       if (joint) {
         const JointScales scales = joint_scales<Dim>(fj, radius(a), radius(b));
-        if (fj.separation_gap > 0.0 && g.gap > fj.separation_gap) {
+        if (fj.torn_off(g.gap)) {
           const ElementAccess<Dim> elem(joints, cracks, c, a, b, step, time);
           finish_joint(c, tear_off_joint<Dim>(fj, table, scales, g, elem));
           continue;

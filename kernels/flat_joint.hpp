@@ -35,6 +35,8 @@ struct FlatJointLaw {
   int rings = 2, sectors = 4;        // 3D: Nr x Nalpha
   bool twist = false;                // resist twist (3D), else PFC's bend-only kinematics
   double separation_gap = 0.0;       // m: a joint whose surfaces are further apart is torn off and deleted (0: never)
+  // Surfaces `gap` apart are further than any joint was installed: the joint is torn off.
+  KOKKOS_INLINE_FUNCTION bool torn_off(double gap) const { return separation_gap > 0.0 && gap > separation_gap; }
   KOKKOS_INLINE_FUNCTION int element_count(int dimension) const { return dimension == 2 ? elements : rings * sectors; }
   // Elements are numbered ring by ring; 2D is one "ring" of its N segments.
   KOKKOS_INLINE_FUNCTION int ring_count(int dimension) const { return dimension == 2 ? 1 : rings; }
@@ -436,7 +438,7 @@ KOKKOS_FORCEINLINE_FUNCTION JointStep<Dim> flat_joint_step(const FlatJointLaw& l
                                                            const PairGeometry<Dim>& g, double dt, Vec<Dim>& t1,
                                                            const Elements& elem) {
   const JointScales scales = joint_scales<Dim>(law, ra, rb);
-  if (law.separation_gap > 0.0 && g.gap > law.separation_gap) return tear_off_joint<Dim>(law, table, scales, g, elem);
+  if (law.torn_off(g.gap)) return tear_off_joint<Dim>(law, table, scales, g, elem);
   const JointMotion<Dim> m = joint_motion<Dim>(law, scales, wa, wb, g, dt, t1);
   return joint_elements<Dim>(law, table, m, xa, xb, g, t1, elem);
 }
