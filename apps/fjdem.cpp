@@ -110,6 +110,9 @@ int main(int argc, char** argv) {
   calibrate->add_flag("--quiet,-q", quiet, "no progress line");
   bool check_targets = false;
   calibrate->add_flag("--check", check_targets, "validate the targets file against its scene and print the plan; run nothing");
+  bool resume_calibration = false;
+  calibrate->add_flag("--resume", resume_calibration,
+                      "go on with a stopped calibration: finished runs are read again, checkpointed ones restart");
   std::string start_fragment;
   calibrate->add_option("--start-from", start_fragment, "start the free parameters at a fragment's values (a previous result)");
   auto* report = app.add_subcommand("report", "draw the figures and summary of a run into RUN_report/ (Python)");
@@ -141,6 +144,7 @@ int main(int argc, char** argv) {
       fjdem::CalibrateOptions calibration;
       calibration.quiet = quiet;
       calibration.check_only = check_targets;
+      calibration.resume = resume_calibration;
       auto spec = fjdem::load_calibration(targets_path);
       if (!start_fragment.empty()) fjdem::start_from_fragment(spec, start_fragment);
       const auto result = fjdem::calibrate(spec, calibration);

@@ -10,12 +10,15 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <fstream>
+#include <map>
 #include <thread>
 
 #include "calibrate/jobs.hpp"
 #include "calibrate/lab_tests.hpp"
 #include "calibrate/report.hpp"
 #include "core/errors.hpp"
+#include "io/signals.hpp"
 #include "io/output.hpp"
 #include "io/scene.hpp"
 #include "lab/scene_check.hpp"
@@ -28,6 +31,37 @@ namespace {
 
 using namespace detail;
 
+// Wall-clock seconds spent, in all and on each evaluation, over every invocation of a resumed
+// calibration: kept in <prefix>_runs/clock.txt (about once a second while runs go), so that the
+// log and the summary give the time of the whole calibration, not of its last part.
+struct CalibrationClock {
+  std::map<int, double> evaluation;  // by iteration index
+
+  // The seconds recorded before, in all (0 without a file).
+  double read(const std::string& path) {
+    std::ifstream in(path);
+    std::string word;
+    double total = 0;
+    int index = 0;
+    double seconds = 0;
+    while (in >> word) {
+      if (word == "total") in >> total;
+      else if (word == "iteration" && in >> index >> seconds) evaluation[index] = seconds;
+    }
+    return total;
+  }
+  void write(const std::string& path, double total) const {
+    const std::string tmp = path + ".tmp";
+    {
+      std::ofstream out(tmp, std::ios::trunc);
+      out << "total " << real_text(total) << "\n";
+      for (const auto& [index, seconds] : evaluation) out << "iteration " << index << " " << real_text(seconds) << "\n";
+    }
+    std::error_code ec;
+    fs::rename(tmp, path, ec);  // a clock that cannot be written costs only its figures
+  }
+};
+
 class Calibration {
  public:
   Calibration(const CalibrationSpec& spec, const CalibrateOptions& options)
@@ -36,6 +70,7 @@ class Calibration {
     const fs::path folder = fs::path(spec.source_name).parent_path();
     setup_.scene_path = (folder / spec.scene).lexically_normal().string();
     runs_dir_ = spec.output + "_runs";
+    clock_file_ = runs_dir_ + "/clock.txt";
     setup_.log_file = spec.output + "_log.csv";
     setup_.fragment_file = spec.output + "_fragment.toml";
   }
@@ -49,6 +84,7 @@ class Calibration {
     const std::vector<Job> packs = plan_specimens(base);
     if (options_.check_only) return check_only(base);
     fs::create_directories(runs_dir_);
+    if (options_.resume) report_.add_earlier_seconds(clock_.read(clock_file_));
     prepare_specimens(packs);
     setup_.tests = tests_for(spec_.targets);
     const int cores = std::max(1u, std::thread::hardware_concurrency());
@@ -207,11 +243,16 @@ class Calibration {
 
   // Packs what is missing (once, both at the same time) and counts particles along the axis.
   void prepare_specimens(std::vector<Job> packs) {
+    if (options_.resume)
+      packs.erase(std::remove_if(packs.begin(), packs.end(), [](const Job& j) { return finished_before(j); }), packs.end());
     if (!packs.empty()) {
       std::printf("packing %zu specimen(s) once: %s\n", packs.size(), packs.size() == 2 ? "full and small" : packs[0].args[3].c_str());
       std::fflush(stdout);
       for (auto& j : packs) j.threads = std::max(1, static_cast<int>(std::thread::hardware_concurrency()) / static_cast<int>(packs.size()));
-      run_jobs(packs, executable_, static_cast<int>(packs.size()), [this](int running, int) { report_.status("packing", running); });
+      run_jobs(packs, executable_, static_cast<int>(packs.size()), false, [this](int running, int) {
+        report_.status("packing", running);
+        clock_.write(clock_file_, report_.minutes() * 60);
+      });
       report_.clear_status();
       for (const auto& j : packs)
         if (j.exit_code != 0) throw RuntimeError("calibrate: packing failed, see " + j.log);
@@ -231,6 +272,7 @@ class Calibration {
     j.args = {"pack", setup_.scene_path, "--output", file, "--quiet"};
     for (const auto& o : spec_.scene_overrides) j.args.insert(j.args.end(), {"--set", o});
     for (const auto& o : extra) j.args.insert(j.args.end(), {"--set", o});
+    j.output = file;
     j.log = file + ".log";
     return j;
   }
@@ -274,25 +316,33 @@ class Calibration {
           std::string name = stem;
           if (seeds > 1) name += "_seed" + std::to_string(setup_.base_seed + s);
           j.output = name + ".h5";
+          j.checkpoint = name + ".ckpt.h5";  // the run's default: beside its output
           j.args = {"run", setup_.scene_path, "--output", j.output, "--quiet"};
           std::vector<std::string> overrides = spec_.scene_overrides;
           for (const auto& [key, value] : scene_values(point)) overrides.push_back(key + "=" + real_text(value));
           overrides.push_back("specimen.load_from=\"" + specimen + "\"");
           if (seeds > 1) overrides.push_back("seed=" + std::to_string(setup_.base_seed + s));  // a new draw of the bonds
           overrides.insert(overrides.end(), test.overrides.begin(), test.overrides.end());
+          if (spec_.checkpoint_minutes > 0)
+            overrides.push_back("checkpoint.interval_minutes=" + real_text(spec_.checkpoint_minutes));
           for (const auto& o : overrides) j.args.insert(j.args.end(), {"--set", o});
           j.log = name + ".log";
           j.threads = setup_.threads;
           jobs.push_back(j);
         }
       }
-      run_jobs(jobs, executable_, setup_.jobs, [&](int running, int) {
+      const double earlier = clock_.evaluation[it.index];
+      const auto seconds_so_far = [&] { return earlier + std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(); };
+      run_jobs(jobs, executable_, setup_.jobs, options_.resume, [&](int running, int) {
         report_.status("iteration " + std::to_string(it.index) + " (" + stage + ")", running);
+        clock_.evaluation[it.index] = seconds_so_far();
+        clock_.write(clock_file_, report_.minutes() * 60);
       });
       report_.clear_status();
       runs_ += static_cast<int>(jobs.size());
       it.runs = static_cast<int>(jobs.size());
-      it.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      it.seconds = clock_.evaluation[it.index] = seconds_so_far();
+      clock_.write(clock_file_, report_.minutes() * 60);
       // Each target: the mean over the seeds, and their relative standard deviation.
       std::vector<double> measured;
       it.spread.clear();
@@ -331,7 +381,8 @@ class Calibration {
   CalibrateOptions options_;
   CalibrationSetup setup_;
   CalibrationReport report_;
-  std::string executable_, runs_dir_;
+  std::string executable_, runs_dir_, clock_file_;
+  CalibrationClock clock_;
   int dimension_ = 2, runs_ = 0;
   bool reserve_verification_ = false;
 };
@@ -339,7 +390,12 @@ class Calibration {
 }  // namespace
 
 CalibrationResult calibrate(const CalibrationSpec& spec, const CalibrateOptions& options) {
-  return Calibration(spec, options).run();
+  const StopSignals signals;  // SIGINT / SIGTERM: passed on to the runs, which checkpoint (run_jobs)
+  try {
+    return Calibration(spec, options).run();
+  } catch (const Interrupted& e) {
+    throw Interrupted(std::string(e.what()) + "; go on with: fjdem calibrate " + spec.source_name + " --resume", e.signal);
+  }
 }
 
 }  // namespace fjdem

@@ -63,6 +63,7 @@ struct CalibrationSpec {
   int threads_per_run = 0;        // OMP_NUM_THREADS of each run; 0 = cores / jobs
 
   std::string output = "calibration";  // prefix: <output>_log.csv, <output>_fragment.toml, <output>_runs/
+  double checkpoint_minutes = 10;       // each run checkpoints this often (wall clock; 0 = only when stopped)
 };
 
 // The allowed target quantities and free-parameter keys (for error messages and docs).
@@ -154,6 +155,10 @@ struct CalibrateOptions {
   std::string executable;  // the fjdem binary the runs use; "" = this process's own
   bool quiet = false;      // no progress line
   bool check_only = false; // validate the targets against the scene, print the plan, run nothing
+  // Go on with a calibration that was stopped (signal, kill, power cut): the packs and runs that
+  // finished with the same arguments are read, not run again, and runs that checkpointed restart
+  // from their checkpoint. The solver sees the same numbers, so it takes the same path.
+  bool resume = false;
 };
 
 struct CalibrationResult {

@@ -44,7 +44,7 @@ CalibrationReport::CalibrationReport(const CalibrationSpec& spec, const Calibrat
 // ---- Progress and the plan -----------------------------------------------------------------
 
 double CalibrationReport::minutes() const {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start_time_).count() / 60.0;
+  return (earlier_seconds_ + std::chrono::duration<double>(std::chrono::steady_clock::now() - start_time_).count()) / 60.0;
 }
 
 void CalibrationReport::status(const std::string& what, int running) const {

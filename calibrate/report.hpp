@@ -32,7 +32,8 @@ class CalibrationReport {
   // terminal: a progress line on stderr while runs go (stderr a terminal, not --quiet).
   CalibrationReport(const CalibrationSpec& spec, const CalibrationSetup& setup, bool terminal);
 
-  double minutes() const;  // since the start
+  double minutes() const;  // since the start, with the time of the invocations before a resume
+  void add_earlier_seconds(double seconds) { earlier_seconds_ += seconds; }
   void status(const std::string& what, int running) const;
   void clear_status() const;
 
@@ -52,6 +53,7 @@ class CalibrationReport {
   const CalibrationSetup& setup_;
   bool terminal_;
   std::chrono::steady_clock::time_point start_time_;
+  double earlier_seconds_ = 0;
 };
 
 }  // namespace fjdem::detail

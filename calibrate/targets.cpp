@@ -317,9 +317,11 @@ class TargetsReader {
       spec.threads_per_run = integer(*t, "threads_per_run", "method.threads_per_run", 0, 0);
     }
     if (const toml::table* t = table(root_, "output", "")) {
-      check_names(*t, "output", {"prefix"});
+      check_names(*t, "output", {"prefix", "checkpoint_minutes"});
       const std::string prefix = string(*t, "prefix", "output.prefix", false);
       if (!prefix.empty()) spec.output = prefix;
+      spec.checkpoint_minutes = number(*t, "checkpoint_minutes", "output.checkpoint_minutes", spec.checkpoint_minutes,
+                                       non_negative, "a number >= 0 (wall-clock minutes between a run's checkpoints; 0: only when stopped)");
     }
   }
 

@@ -13,10 +13,9 @@
 // verifies the seal before HDF5 touches the file, so a truncated or damaged checkpoint is refused
 // with an InputError naming the file and what is wrong.
 //
-// Also here: the SIGINT/SIGTERM flag the time loops poll, and the check that the run's files can
-// be written before any step runs.
+// Also here: the check that the run's files can be written before any step runs. The SIGINT /
+// SIGTERM flag the time loops poll is io/signals.hpp.
 #pragma once
-#include <csignal>
 #include <cstdint>
 #include <memory>
 #include <stdexcept>
@@ -24,6 +23,7 @@
 #include <vector>
 
 #include "core/state_archive.hpp"
+#include "io/signals.hpp"
 
 namespace fjdem {
 
@@ -98,29 +98,6 @@ std::string output_copy_path(const std::string& checkpoint_path);
 // whole new one: written to TO.tmp, fsynced, renamed over `to`, the folder fsynced. Throws
 // RuntimeError naming the files when it cannot.
 void durable_copy(const std::string& from, const std::string& to);
-
-// ---- Signals ---------------------------------------------------------------------------------
-
-// SIGINT and SIGTERM only set a flag while this object lives (async-signal-safe); the time loops
-// poll stop_signal() every step, write a checkpoint and stop. A second signal of the same kind
-// ends the process at once.
-class StopSignals {
- public:
-  StopSignals();
-  ~StopSignals();
-  StopSignals(const StopSignals&) = delete;
-  StopSignals& operator=(const StopSignals&) = delete;
-};
-
-// The signal that asked the run to stop (SIGINT, SIGTERM), or 0.
-int stop_signal();
-
-// A run stopped by a signal after writing its checkpoint. The command line exits with
-// 128 + signal (130 for SIGINT, 143 for SIGTERM).
-struct Interrupted : std::runtime_error {
-  Interrupted(const std::string& what, int signal_number) : std::runtime_error(what), signal(signal_number) {}
-  int signal;
-};
 
 // ---- Files of a run --------------------------------------------------------------------------
 
