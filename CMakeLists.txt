@@ -39,6 +39,8 @@ endfunction()
 foreach(layer core kernels coupling io analysis lab calibrate)
   fjdem_layer(${layer})
 endforeach()
+# The MPI halo (core/halo_mpi.cpp) joins only a build that asks for MPI (its own library below).
+list(REMOVE_ITEM core_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/core/halo_mpi.cpp)
 set(FJDEM_WARNINGS -Wall -Wextra)
 # Value-safe floating-point flags for the host kernels: no errno from sqrt (a branch around every
 # square root) and no trapping (conditionals of arithmetic may become selects). Neither changes a
@@ -118,6 +120,16 @@ fjdem_host_only(fjdem_calibrate_objects ${calibrate_SOURCES})
 add_library(fjdem_calibrate STATIC $<TARGET_OBJECTS:fjdem_calibrate_objects>)
 target_link_libraries(fjdem_calibrate PUBLIC fjdem_lab)
 
+# MPI: the distributed time loop (docs/scaling.md, issue 21). Off by default: without it nothing
+# of MPI is built or linked and a run is exactly the single process.
+option(FJDEM_ENABLE_MPI "build the MPI halo and its checks (mpirun -np N)" OFF)
+if(FJDEM_ENABLE_MPI)
+  find_package(MPI REQUIRED COMPONENTS CXX)
+  add_library(fjdem_mpi STATIC core/halo_mpi.cpp)
+  target_link_libraries(fjdem_mpi PUBLIC fjdem_core MPI::MPI_CXX)
+  target_compile_options(fjdem_mpi PRIVATE ${FJDEM_WARNINGS})
+endif()
+
 add_executable(fjdem apps/fjdem.cpp)
 target_link_libraries(fjdem PRIVATE fjdem_calibrate fjdem_lab CLI11::CLI11)
 
@@ -140,6 +152,7 @@ if(FJDEM_BUILD_TESTS)
   include(CTest)
   include(Catch)
   file(GLOB_RECURSE FJDEM_TEST_SOURCES CONFIGURE_DEPENDS tests/*.cpp)
+  list(FILTER FJDEM_TEST_SOURCES EXCLUDE REGEX "/tests/mpi/")  # programs of their own, run under mpirun
   add_executable(fjdem_tests ${FJDEM_TEST_SOURCES})
   target_link_libraries(fjdem_tests PRIVATE fjdem_calibrate fjdem_lab Catch2::Catch2)
   target_compile_definitions(fjdem_tests PRIVATE FJDEM_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}"
@@ -177,6 +190,29 @@ if(FJDEM_BUILD_TESTS)
   target_include_directories(fjdem_tests PRIVATE ${CMAKE_CURRENT_BINARY_DIR}/generated)
   catch_discover_tests(fjdem_tests)
 
+  # The distributed time loop against the single process, on 1, 2 and 4 ranks (oversubscribed on a
+  # 2-core machine: each rank one thread). tests/mpi/mpi_step_check.cpp says what is compared.
+  if(FJDEM_ENABLE_MPI)
+    add_executable(fjdem_mpi_check tests/mpi/mpi_step_check.cpp)
+    target_link_libraries(fjdem_mpi_check PRIVATE fjdem_mpi fjdem_lab)
+    function(fjdem_mpi_case name scene steps)  # ARGN: --set overrides
+      foreach(ranks 1 2 4)
+        add_test(NAME mpi_${name}_np${ranks}_equals_one_process
+                 COMMAND ${MPIEXEC_EXECUTABLE} ${MPIEXEC_NUMPROC_FLAG} ${ranks} --oversubscribe ${MPIEXEC_PREFLAGS}
+                         $<TARGET_FILE:fjdem_mpi_check> ${scene} ${steps} ${ARGN} ${MPIEXEC_POSTFLAGS})
+        set_tests_properties(mpi_${name}_np${ranks}_equals_one_process PROPERTIES
+                             ENVIRONMENT "OMP_NUM_THREADS=1;OMPI_ALLOW_RUN_AS_ROOT=1;OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1")
+      endforeach()
+    endfunction()
+    # Big enough that a rank's ghosts are a part of the other ranks' particles, long enough for
+    # hundreds of cracks and several neighbour rebuilds.
+    fjdem_mpi_case(bonded_2d ${CMAKE_CURRENT_SOURCE_DIR}/scenes/tests/small_bonded_2d.toml 12000 --margin 6
+                   --set specimen.width=0.02 --set specimen.height=0.04)
+    fjdem_mpi_case(bonded_3d ${CMAKE_CURRENT_SOURCE_DIR}/scenes/ucs_3d_redbed.toml 4000 --margin 4
+                   --set specimen.width=0.02 --set specimen.height=0.04 --set specimen.mean_radius=1.5e-3
+                   --set flat_joint.tensile_strength=3e6 --set flat_joint.cohesion=4.5e6)
+  endif()
+
   # The layers (README, Layout): every include points down, and a wrong-way one is caught.
   find_program(FJDEM_PYTHON python3 REQUIRED)
   add_test(NAME layers_every_include_points_down
@@ -191,6 +227,9 @@ if(FJDEM_BUILD_TESTS)
     set(header_check_targets)
     foreach(layer core kernels coupling io analysis lab calibrate)
       file(GLOB headers RELATIVE ${CMAKE_CURRENT_SOURCE_DIR} CONFIGURE_DEPENDS ${layer}/*.hpp)
+      if(NOT FJDEM_ENABLE_MPI)
+        list(REMOVE_ITEM headers core/halo_mpi.hpp)  # needs mpi.h
+      endif()
       set(units)
       foreach(header ${headers})
         string(REPLACE "/" "__" unit ${header})
@@ -209,6 +248,9 @@ if(FJDEM_BUILD_TESTS)
         target_include_directories(fjdem_header_check_${layer} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
       else()
         target_link_libraries(fjdem_header_check_${layer} PRIVATE ${library})
+      endif()
+      if(layer STREQUAL "core" AND FJDEM_ENABLE_MPI)
+        target_link_libraries(fjdem_header_check_${layer} PRIVATE MPI::MPI_CXX)
       endif()
       list(APPEND header_check_targets fjdem_header_check_${layer})
     endforeach()

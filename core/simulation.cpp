@@ -16,10 +16,16 @@
 namespace fjdem {
 
 template <int Dim>
-Simulation<Dim>::Simulation(Particles<Dim> particles, WallSet<Dim> walls, const SimulationConfig& config)
-    : particles_(particles), walls_(walls), config_(config), neighbors_(0.0, 0.0) {
+Simulation<Dim>::Simulation(Particles<Dim> particles, WallSet<Dim> walls, const SimulationConfig& config,
+                            std::shared_ptr<HaloHook<Dim>> halo)
+    : particles_(particles), walls_(walls), config_(config), neighbors_(0.0, 0.0), halo_(std::move(halo)) {
   const int n = particles_.count;
   if (n < 1) throw InputError("a simulation needs at least one particle");
+  // Energies and AE are not reduced over ranks yet: their checks would judge a rank's part alone.
+  if (halo_ && (config_.skin <= 0.0 || config_.acoustic_emission || config_.energy_error_limit > 0.0 ||
+                config_.kinetic_energy_factor > 0.0))
+    throw InputError("a simulation over several processes needs an explicit skin, and no acoustic emission and no "
+                     "energy checks (faults.energy_error_limit, faults.kinetic_energy_factor) yet");
   if (walls_.count > kMaxWalls) throw InputError("at most " + std::to_string(kMaxWalls) + " walls");
   double skin = config_.skin;
   if (skin <= 0.0) skin = kDefaultSkinRadii * mean_radius(particles_);
@@ -81,15 +87,19 @@ JointCounts Simulation<Dim>::install_flat_joints(const JointInstallation& how) {
   auto first = contacts_.first; auto second = contacts_.second; auto shear = contacts_.shear_force;
   auto x = particles_.x; auto radius = particles_.radius;
   const int elements = config_.joint_law.element_count(Dim);
+  const bool global = halo_ != nullptr;
+  const Kokkos::View<int*> id = global ? halo_->global_ids() : Kokkos::View<int*>();
   Kokkos::parallel_for("install_flat_joints", contacts_.count, KOKKOS_LAMBDA(int c) {
     const int a = first(c), b = second(c);
     const double gap = norm(load<Dim>(x, b) - load<Dim>(x, a)) - radius(a) - radius(b);
     if (gap >= how.installation_gap) return;
     j.is_joint(c) = 1;
-    const bool joint_bonded = pair_uniform(how.seed, a, b) < how.bonded_fraction;
+    // Keyed by global ids: the same draw whatever part of the model this process holds.
+    const int ga = global ? id(a) : a, gb = global ? id(b) : b;
+    const bool joint_bonded = pair_uniform(how.seed, ga, gb) < how.bonded_fraction;
     for (int e = 0; e < elements; ++e) {
       // Each element its own fixed draw: raising phi_B only adds bonds, as per joint.
-      const bool bonded = how.per_element ? pair_uniform(how.seed + 0x9e3779b97f4a7c15ULL * (e + 1), a, b) < how.bonded_fraction
+      const bool bonded = how.per_element ? pair_uniform(how.seed + 0x9e3779b97f4a7c15ULL * (e + 1), ga, gb) < how.bonded_fraction
                                           : joint_bonded;
       j.state(c, e) = bonded ? kBonded : kUnbonded;
       // Notional surfaces made parallel: no force at installation (gapped elements open by g0).
@@ -124,9 +134,15 @@ std::vector<Crack> Simulation<Dim>::drain_cracks() {
   auto type = mirror_on_host(cracks_.type);
   auto position = mirror_on_host(cracks_.position);
   auto where = mirror_on_host(cracks_.where);
-  out.resize(count);
+  out.reserve(count);
+  Kokkos::View<int*>::HostMirror id;
+  Kokkos::View<unsigned char*>::HostMirror ghost;
+  if (halo_) {
+    id = mirror_on_host(halo_->global_ids());
+    ghost = mirror_on_host(halo_->ghosts());
+  }
   for (int k = 0; k < count; ++k) {
-    Crack& c = out[k];
+    Crack c;
     c.step = step(k);
     c.time = time(k);
     c.type = type(k);
@@ -134,6 +150,13 @@ std::vector<Crack> Simulation<Dim>::drain_cracks() {
     c.first = where(k, 0);
     c.second = where(k, 1);
     c.element = where(k, 2);
+    if (halo_) {
+      // The owner of the pair's first (lower-id) particle records it; the other copy does not.
+      if (ghost(c.first)) continue;
+      c.first = id(c.first);
+      c.second = id(c.second);
+    }
+    out.push_back(c);
   }
   // Within a step the order of atomic slots is free; sorting makes the record deterministic.
   std::sort(out.begin(), out.end(), [](const Crack& a, const Crack& b) {
@@ -156,6 +179,7 @@ void Simulation<Dim>::update_time_step() {
   if (membrane_)
     critical_dt_ = std::min(critical_dt_, membrane_->particle_critical_time_step(particles_, contacts_, walls_, config_.law,
                                                                                 neighbors_.range() + neighbors_.skin()));
+  if (halo_) critical_dt_ = halo_->min_over_ranks(critical_dt_);
   if (config_.fixed_dt > 0.0) {
     dt_ = config_.fixed_dt;
     if (dt_ > critical_dt_ && !config_.force_dt) {
@@ -204,7 +228,12 @@ void Simulation<Dim>::evaluate_forces(double dt) {
       const ProfilingRegion region(kMembraneRegion);
       membrane_->add_forces(particles_, config_.law, dt, wall_partials_, walls_.count);
     }
-    sum_wall_partials(wall_partials_, wall_block_sums_, particles_.count, slots, tallies_.wall_sums);
+    if (halo_) {
+      sum_wall_partials(wall_partials_, wall_block_sums_, particles_.count, slots, tallies_.wall_sums, halo_->ghosts());
+      sum_walls_over_ranks(slots);
+    } else {
+      sum_wall_partials(wall_partials_, wall_block_sums_, particles_.count, slots, tallies_.wall_sums);
+    }
   }
   tally_forces(slots);
   loads_on_host_ = false;
@@ -214,6 +243,14 @@ void Simulation<Dim>::evaluate_forces(double dt) {
     copy_to_host(lost, tallies_.joint_lost);
     cracks_since_ae_ |= lost.v[kCracksFormed] > 0.0;
   }
+}
+
+template <int Dim>
+void Simulation<Dim>::sum_walls_over_ranks(int slots) {
+  auto sums = Kokkos::create_mirror_view(tallies_.wall_sums);
+  copy_to_host(sums, tallies_.wall_sums);
+  halo_->sum_over_ranks(sums.data(), slots * WallColumn<Dim>::kCount);
+  copy_to_device(tallies_.wall_sums, sums);
 }
 
 // The losses of one force evaluation onto the cumulative tallies, in the order the host used to
@@ -317,6 +354,7 @@ void Simulation<Dim>::begin_step() {
   const double dt = step_dt_ = dt_;
   in_step_ = true;
   half_kick(particles_, dt, config_.local_damping, true, tallies_.kick_work[0]);
+  if (halo_) halo_->exchange(particles_);
   const bool gravity = gravity_on();
   if (gravity) {
     auto v = particles_.v; auto mass = particles_.mass;
@@ -342,8 +380,10 @@ void Simulation<Dim>::finish_step() {
     wall.radius += dt * wall.radial_velocity;
   }
 
-  const bool rebuilt = neighbors_.needs_build(particles_, report_host_.excursion);
+  const double excursion = halo_ ? halo_->max_over_ranks(report_host_.excursion) : report_host_.excursion;
+  const bool rebuilt = neighbors_.needs_build(particles_, excursion);
   if (rebuilt) {
+    if (halo_) halo_->check_ghosts(particles_);
     try {
       neighbors_.build(particles_, contacts_);
     } catch (const RuntimeError&) {

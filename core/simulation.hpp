@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "core/contacts.hpp"
+#include "core/halo_hook.hpp"
 #include "core/membrane_hook.hpp"
 #include "core/particles.hpp"
 #include "kernels/acoustic_emission.hpp"
@@ -146,7 +147,10 @@ struct JointCounts {
 template <int Dim>
 class Simulation {
  public:
-  Simulation(Particles<Dim> particles, WallSet<Dim> walls, const SimulationConfig& config);
+  // halo: this process's part of a model run by several (core/halo_hook.hpp); null for one process.
+  // With a halo, config.skin must be given (the default follows the local mean radius).
+  Simulation(Particles<Dim> particles, WallSet<Dim> walls, const SimulationConfig& config,
+             std::shared_ptr<HaloHook<Dim>> halo = nullptr);
 
   // One step is begin_step() then finish_step(). Between the two, the particles have drifted and
   // the host holds the loads of the last force evaluation (wall_loads(), read with the step's
@@ -244,6 +248,8 @@ class Simulation {
   int wall_slots() const { return walls_.count + (membrane_ ? 1 : 0); }
   void evaluate_forces(double dt);
   void after_rebuild();
+  // With a halo: the ghosts' wall rows out of the partials, and the sums added across ranks.
+  void sum_walls_over_ranks(int slots);
   bool gravity_on() const {
     bool on = false;
     for (int k = 0; k < Dim; ++k) on |= config_.gravity[k] != 0.0;
@@ -265,6 +271,7 @@ class Simulation {
   Kokkos::View<double***> wall_shear_, wall_block_sums_;
   WallPartials wall_partials_;
   std::shared_ptr<MembraneHook<Dim>> membrane_;  // null unless attach_membrane
+  std::shared_ptr<HaloHook<Dim>> halo_;          // null in one process
   StepTallies tallies_;
   // The step report (see StepReport) and where the checks' reductions land before it.
   Kokkos::View<StepReport<Dim>> report_{"step_report"};

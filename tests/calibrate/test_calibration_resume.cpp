@@ -195,7 +195,7 @@ TEST_CASE("a calibration killed with SIGKILL stops its run at a checkpoint, and 
   CHECK(fragment_body(dir) == whole.fragment);
 }
 
-TEST_CASE("--resume reuses a finished run only for the same arguments: a changed targets file runs again",
+TEST_CASE("a changed targets file runs everything again on resume: a finished run is reused only for the same arguments",
           "[calibration][cli]") {
   const fs::path dir = write_targets("calibration_changed");
   REQUIRE(run_command(calibrate_command(dir)).code == 0);

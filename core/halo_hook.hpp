@@ -1,0 +1,36 @@
+// How one process's part of a model run by several (MPI ranks; docs/scaling.md) joins the time
+// loop without the loop knowing MPI: Simulation holds one HaloHook and calls it at fixed points of
+// a step. Its particles are the rank's own and ghosts (copies of other ranks' particles near its
+// own), in ascending global id, so a particle's contacts are gathered in the single process's
+// order. The MPI implementation is core/halo_mpi.hpp, built with FJDEM_ENABLE_MPI.
+#pragma once
+#include <Kokkos_Core.hpp>
+
+#include "core/particles.hpp"
+
+namespace fjdem {
+
+template <int Dim>
+class HaloHook {
+ public:
+  virtual ~HaloHook() = default;
+  // Global id (the single process's particle index) of each local particle, ascending; on the
+  // device: joint draws are keyed by it.
+  virtual const Kokkos::View<int*>& global_ids() const = 0;
+  // 1 for a ghost, 0 for a particle this rank owns (device): ghosts are left out of wall sums and
+  // of the crack record, which their owners make.
+  virtual const Kokkos::View<unsigned char*>& ghosts() const = 0;
+  // After the drift: the ghosts get their owners' x, v and omega, bit for bit.
+  virtual void exchange(Particles<Dim>& p) = 0;
+  // At each neighbour rebuild: throws a RuntimeError if the ghosts chosen at the start may no
+  // longer hold every particle a contact of an owned one can reach.
+  virtual void check_ghosts(const Particles<Dim>& p) = 0;
+  // Decisions every rank must take alike: exact (a maximum or minimum of exact values).
+  virtual double max_over_ranks(double value) = 0;
+  virtual double min_over_ranks(double value) = 0;
+  // Sums across ranks, in place (wall sums of the owned particles: equal to the single process's
+  // up to round-off, since the blocks are summed in another grouping).
+  virtual void sum_over_ranks(double* values, int count) = 0;
+};
+
+}  // namespace fjdem

@@ -1,0 +1,238 @@
+// The distributed time loop against the single process (issue 21; docs/scaling.md), run as
+//   mpirun -np N fjdem_mpi_check SCENE STEPS [--set key=value ...] [--margin RADII]
+// Every rank packs the scene's specimen (packing is deterministic), installs its flat joints and
+// loads it between two platens closing at loading.platen_speed for STEPS steps, each rank on its
+// part of the particles (core/halo_mpi.hpp). Rank 0 then runs the same steps in one process and
+// compares: every particle's position, velocity and spin, and the crack table, must be equal to
+// the bit; the platen forces, summed in another grouping of the particles, must agree to
+// round-off. Exit code 0 when they do, 1 when not, 2 for bad input.
+#include <mpi.h>
+
+#include <Kokkos_Core.hpp>
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <memory>
+#include <string>
+#include <tuple>
+#include <vector>
+
+#include "core/errors.hpp"
+#include "core/halo_mpi.hpp"
+#include "core/simulation.hpp"
+#include "core/transfer.hpp"
+#include "io/scene.hpp"
+#include "lab/laboratory_test.hpp"
+#include "lab/packing.hpp"
+#include "lab/progress.hpp"
+#include "lab/specimen.hpp"
+
+using namespace fjdem;
+
+namespace {
+
+// The laboratory's configuration (lab/laboratory_test.cpp), with the skin given: the default
+// follows the mean radius of the particles a simulation holds, which differs between ranks.
+template <int Dim>
+SimulationConfig config_for(const Scene& scene, const SpecimenData& specimen, const Particles<Dim>& all) {
+  const double smallest = *std::min_element(specimen.radius.begin(), specimen.radius.end());
+  SimulationConfig config = loading_config(scene, smallest);
+  const double extent[3] = {specimen.width, Dim == 3 ? specimen.depth : specimen.height, specimen.height};
+  for (int k = 0; k < Dim; ++k) {
+    config.bounds_lo[k] = -0.5 * extent[k];
+    config.bounds_hi[k] = 1.5 * extent[k];
+  }
+  config.skin = kDefaultSkinRadii * mean_radius(all);
+  // Not reduced over ranks yet (core/simulation.cpp): off in both runs.
+  config.acoustic_emission = false;
+  config.energy_error_limit = 0.0;
+  config.kinetic_energy_factor = 0.0;
+  return config;
+}
+
+JointInstallation installation(const Scene& scene, double gap) {
+  JointInstallation how;
+  how.installation_gap = gap;
+  how.bonded_fraction = scene.flat_joint.bonded_fraction;
+  how.initial_gap = scene.flat_joint.gap;
+  how.slit = scene.flat_joint.unbonded == "slit";
+  how.per_element = scene.flat_joint.bonding == "element";
+  how.seed = scene.seed;
+  return how;
+}
+
+// The two platens of the container, closing at `speed` each.
+template <int Dim>
+WallSet<Dim> platens(const Scene& scene, const SpecimenData& specimen) {
+  WallSet<Dim> walls = container_walls<Dim>(scene.specimen.shape, specimen.width, specimen.depth, specimen.height,
+                                            scene.walls.platen_friction, scene.walls.lateral_friction);
+  walls.count = 2;  // bottom, top
+  walls.wall[0].velocity[Dim - 1] = scene.loading.platen_speed;
+  walls.wall[1].velocity[Dim - 1] = -scene.loading.platen_speed;
+  return walls;
+}
+
+template <int Dim>
+Particles<Dim> deep_copy_of(const Particles<Dim>& p) {
+  Particles<Dim> q(p.count);
+  Kokkos::deep_copy(q.x, p.x);
+  Kokkos::deep_copy(q.v, p.v);
+  Kokkos::deep_copy(q.force, p.force);
+  Kokkos::deep_copy(q.omega, p.omega);
+  Kokkos::deep_copy(q.moment, p.moment);
+  Kokkos::deep_copy(q.radius, p.radius);
+  Kokkos::deep_copy(q.mass, p.mass);
+  Kokkos::deep_copy(q.inertia, p.inertia);
+  Kokkos::deep_copy(q.fixed, p.fixed);
+  return q;
+}
+
+// x, v, omega of particles [0, count) in order, as doubles.
+template <int Dim>
+std::vector<double> state_rows(const Particles<Dim>& p, int count) {
+  const auto x = mirror_on_host(p.x);
+  const auto v = mirror_on_host(p.v);
+  const auto omega = mirror_on_host(p.omega);
+  std::vector<double> out;
+  for (int i = 0; i < count; ++i) {
+    for (int k = 0; k < Dim; ++k) out.push_back(x(i, k));
+    for (int k = 0; k < Dim; ++k) out.push_back(v(i, k));
+    for (int k = 0; k < kSpinDim<Dim>; ++k) out.push_back(omega(i, k));
+  }
+  return out;
+}
+
+using CrackKey = std::tuple<long, int, int, int, int>;  // step, first, second, element, type
+
+template <int Dim>
+int check(const Scene& scene, long steps, double margin_radii, int rank, int ranks) {
+  Progress quiet(false, 1.0);
+  const SpecimenData specimen = pack_specimen<Dim>(scene, quiet);
+  const Particles<Dim> all = particles_from_specimen<Dim>(specimen, scene.material.density);
+  const SimulationConfig config = config_for<Dim>(scene, specimen, all);
+  const WallSet<Dim> walls = platens<Dim>(scene, specimen);
+  const auto radius = mirror_on_host(all.radius);
+  double largest = 0;
+  for (int i = 0; i < all.count; ++i) largest = std::max(largest, radius(i));
+  const double reach = 2 * largest + config.range + config.skin;
+  const double margin = margin_radii * mean_radius(all);
+
+  // The distributed run.
+  auto halo = std::make_shared<MpiHalo<Dim>>(MPI_COMM_WORLD, all, reach, margin);
+  Simulation<Dim> sim(halo->local_particles(), walls, config, halo);
+  if (config.flat_joints) sim.install_flat_joints(installation(scene, config.range));
+  std::vector<Crack> cracks;
+  for (long s = 0; s < steps; ++s) {
+    sim.step();
+    if ((s + 1) % 100 == 0 || s + 1 == steps)
+      for (const Crack& c : sim.drain_cracks()) cracks.push_back(c);
+  }
+  const double platen_force = sim.wall_loads()[1].normal_force;
+  const int rebuilds = sim.neighbors().rebuilds();
+
+  // Owned rows in ascending id, rank after rank: the global order.
+  const std::vector<double> mine = state_rows(sim.particles(), sim.particles().count);
+  std::vector<double> owned_rows;
+  {
+    const auto ghost = mirror_on_host(halo->ghosts());
+    constexpr int per = 2 * Dim + kSpinDim<Dim>;
+    for (int i = 0; i < sim.particles().count; ++i)
+      if (!ghost(i)) owned_rows.insert(owned_rows.end(), mine.begin() + i * per, mine.begin() + (i + 1) * per);
+  }
+  int count = static_cast<int>(owned_rows.size());
+  std::vector<int> counts(ranks), offsets(ranks, 0);
+  MPI_Gather(&count, 1, MPI_INT, counts.data(), 1, MPI_INT, 0, MPI_COMM_WORLD);
+  for (int r = 1; r < ranks; ++r) offsets[r] = offsets[r - 1] + counts[r - 1];
+  std::vector<double> gathered(rank == 0 ? offsets.back() + counts.back() : 0);
+  MPI_Gatherv(owned_rows.data(), count, MPI_DOUBLE, gathered.data(), counts.data(), offsets.data(), MPI_DOUBLE, 0,
+              MPI_COMM_WORLD);
+  std::vector<long> crack_rows;
+  for (const Crack& c : cracks) crack_rows.insert(crack_rows.end(), {c.step, c.first, c.second, c.element, c.type});
+  int crack_count = static_cast<int>(crack_rows.size());
+  std::vector<int> crack_counts(ranks), crack_offsets(ranks, 0);
+  MPI_Gather(&crack_count, 1, MPI_INT, crack_counts.data(), 1, MPI_INT, 0, MPI_COMM_WORLD);
+  for (int r = 1; r < ranks; ++r) crack_offsets[r] = crack_offsets[r - 1] + crack_counts[r - 1];
+  std::vector<long> all_cracks(rank == 0 ? crack_offsets.back() + crack_counts.back() : 0);
+  MPI_Gatherv(crack_rows.data(), crack_count, MPI_LONG, all_cracks.data(), crack_counts.data(), crack_offsets.data(),
+              MPI_LONG, 0, MPI_COMM_WORLD);
+  int ghosts = halo->ghost_count(), most_ghosts = 0;
+  MPI_Reduce(&ghosts, &most_ghosts, 1, MPI_INT, MPI_MAX, 0, MPI_COMM_WORLD);
+
+  int result = 0;
+  if (rank == 0) {
+    // The single process: the same particles, walls, configuration and steps.
+    Simulation<Dim> one(deep_copy_of(all), walls, config);
+    if (config.flat_joints) one.install_flat_joints(installation(scene, config.range));
+    std::vector<Crack> one_cracks;
+    for (long s = 0; s < steps; ++s) {
+      one.step();
+      if ((s + 1) % 100 == 0 || s + 1 == steps)
+        for (const Crack& c : one.drain_cracks()) one_cracks.push_back(c);
+    }
+    const std::vector<double> reference = state_rows(one.particles(), one.particles().count);
+    long differing = 0;
+    for (std::size_t k = 0; k < reference.size(); ++k)
+      differing += k >= gathered.size() || std::memcmp(&reference[k], &gathered[k], sizeof(double)) != 0;
+    std::vector<CrackKey> a, b;
+    for (std::size_t k = 0; k + 4 < all_cracks.size(); k += 5)
+      a.emplace_back(all_cracks[k], int(all_cracks[k + 1]), int(all_cracks[k + 2]), int(all_cracks[k + 3]),
+                     int(all_cracks[k + 4]));
+    for (const Crack& c : one_cracks) b.emplace_back(c.step, c.first, c.second, c.element, c.type);
+    std::sort(a.begin(), a.end());
+    std::sort(b.begin(), b.end());
+    const double one_force = one.wall_loads()[1].normal_force;
+    const double force_difference = std::fabs(platen_force - one_force) / std::max(1e-300, std::fabs(one_force));
+    const bool same_state = differing == 0 && gathered.size() == reference.size();
+    const bool same_cracks = a == b;
+    // The platen force is a sum of about a hundred contact forces in blocks of another grouping:
+    // a few units of round-off (2.2e-16) per term at most.
+    const bool force_close = force_difference < 1e-12;
+    std::printf("%dD, %d ranks: %d particles, at most %d ghosts on a rank, %ld steps, %d rebuilds, %zu cracks\n", Dim,
+                ranks, all.count, most_ghosts, steps, rebuilds, b.size());
+    std::printf("  x, v, omega of every particle equal to the single process's: %s (%ld of %zu values differ)\n",
+                same_state ? "yes" : "NO", differing, reference.size());
+    std::printf("  crack table equal: %s (%zu against %zu)\n", same_cracks ? "yes" : "NO", a.size(), b.size());
+    std::printf("  top platen force %.17g against %.17g: relative difference %.3g (%s)\n", platen_force, one_force,
+                force_difference, force_close ? "round-off" : "TOO LARGE");
+    result = same_state && same_cracks && force_close && !b.empty() ? 0 : 1;
+    if (b.empty()) std::printf("  no crack formed: run more steps\n");
+  }
+  MPI_Bcast(&result, 1, MPI_INT, 0, MPI_COMM_WORLD);
+  return result;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  MPI_Init(&argc, &argv);
+  int rank = 0, ranks = 1;
+  MPI_Comm_rank(MPI_COMM_WORLD, &rank);
+  MPI_Comm_size(MPI_COMM_WORLD, &ranks);
+  int code = 0;
+  {
+    Kokkos::ScopeGuard kokkos(argc, argv);
+    try {
+      if (argc < 3) throw InputError("usage: fjdem_mpi_check SCENE STEPS [--set key=value ...]");
+      std::vector<std::string> overrides;
+      double margin_radii = 4;  // the ghost margin in mean radii (core/halo_mpi.hpp)
+      for (int k = 3; k + 1 < argc; k += 2) {
+        if (std::string(argv[k]) == "--set") overrides.push_back(argv[k + 1]);
+        else if (std::string(argv[k]) == "--margin") margin_radii = std::stod(argv[k + 1]);
+        else throw InputError(std::string("unknown option ") + argv[k] + "; allowed: --set key=value, --margin RADII");
+      }
+      const Scene scene = load_scene(argv[1], overrides);
+      const long steps = std::stol(argv[2]);
+      code = scene.dimension == 2 ? check<2>(scene, steps, margin_radii, rank, ranks)
+                                 : check<3>(scene, steps, margin_radii, rank, ranks);
+    } catch (const InputError& e) {
+      if (rank == 0) std::fprintf(stderr, "fjdem_mpi_check: error: %s\n", e.what());
+      code = 2;
+    } catch (const std::exception& e) {
+      std::fprintf(stderr, "fjdem_mpi_check: rank %d: %s\n", rank, e.what());
+      MPI_Abort(MPI_COMM_WORLD, 1);
+    }
+  }
+  MPI_Finalize();
+  return code;
+}
