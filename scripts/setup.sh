@@ -10,6 +10,9 @@
 #   FJDEM_NATIVE  1: also build build/native, OpenMP with -march=native (this machine's vector
 #                 unit: AVX2/AVX-512 and FMA on most servers); its results differ from the generic
 #                 builds' in the last bits (FMA contraction), and its binaries run only on such CPUs
+#   FJDEM_MPI     1 (default): build/serial also builds the MPI halo and its mpirun checks
+#                 (FJDEM_ENABLE_MPI, docs/scaling.md); 0: no MPI anywhere. The fjdem binaries never
+#                 link MPI: a single-process run is the same either way
 #   FJDEM_CUDA_CHECK  1: also build a CUDA Kokkos and compile all of fjdem for CUDA in build/cuda
 #                 (nothing runs; needs nvcc); 0: skip; default (auto): 1 where nvcc is found
 #                 (docs/gpu.md)
@@ -25,7 +28,8 @@ as_root() { if [ "$(id -u)" = 0 ]; then "$@"; else sudo "$@"; fi; }
 
 packages=(build-essential cmake libeigen3-dev libhdf5-dev hdf5-tools catch2 libcli11-dev
           libtomlplusplus-dev ca-certificates xz-utils
-          python3-h5py python3-matplotlib)  # the last two: fjdem report (scripts/report/)
+          python3-h5py python3-matplotlib  # fjdem report (scripts/report/)
+          libopenmpi-dev openmpi-bin)      # the distributed time loop's checks (FJDEM_MPI)
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
@@ -118,7 +122,9 @@ if [ -n "${Kokkos_ROOT:-}" ]; then
 else
   build_kokkos serial
   build_kokkos openmp -DKokkos_ENABLE_OPENMP=ON
-  build_fjdem "$repo/build/serial" "$cache/kokkos-serial"
+  mpi=OFF
+  [ "${FJDEM_MPI:-1}" = 0 ] || mpi=ON
+  build_fjdem "$repo/build/serial" "$cache/kokkos-serial" -DFJDEM_ENABLE_MPI=$mpi
   build_fjdem "$repo/build/openmp" "$cache/kokkos-openmp" -DFJDEM_SERIAL_REFERENCE="$repo/build/serial/fjdem" \
     -DFJDEM_CHECK_HEADERS=OFF  # the Serial build checks the headers
   if [ "${FJDEM_NATIVE:-0}" = 1 ]; then
