@@ -7,6 +7,7 @@
 #include <Kokkos_Core.hpp>
 
 #include "core/particles.hpp"
+#include "kernels/walls.hpp"
 
 namespace fjdem {
 
@@ -28,9 +29,10 @@ class HaloHook {
   // Decisions every rank must take alike: exact (a maximum or minimum of exact values).
   virtual double max_over_ranks(double value) = 0;
   virtual double min_over_ranks(double value) = 0;
-  // Sums across ranks, in place (wall sums of the owned particles: equal to the single process's
-  // up to round-off, since the blocks are summed in another grouping).
-  virtual void sum_over_ranks(double* values, int count) = 0;
+  // The wall sums of the whole model into sums(slot * columns + column), on every rank: the owned
+  // particles' partial rows, summed as sum_wall_partials sums them in one process (blocks of
+  // kWallBlock global ids, each in id order, then the blocks in order), so to the bit.
+  virtual void sum_walls(const WallPartials& partials, int slots, double* sums) = 0;
 };
 
 }  // namespace fjdem

@@ -39,7 +39,7 @@ MpiHalo<Dim>::MpiHalo(MPI_Comm comm, const Particles<Dim>& all, double reach, do
     : comm_(comm), margin_(margin) {
   MPI_Comm_rank(comm_, &rank_);
   MPI_Comm_size(comm_, &ranks_);
-  const int n = all.count;
+  const int n = total_ = all.count;
   starts_.resize(ranks_ + 1);
   for (int r = 0; r <= ranks_; ++r) starts_[r] = static_cast<int>(static_cast<long>(n) * r / ranks_);
   const int first = starts_[rank_], end = starts_[rank_ + 1];
@@ -116,8 +116,10 @@ MpiHalo<Dim>::MpiHalo(MPI_Comm comm, const Particles<Dim>& all, double reach, do
 
   // The local particles in ascending global id, every field copied.
   std::vector<int> rows;
-  for (int j = 0; j < n; ++j)
+  for (int j = 0; j < n; ++j) {
+    if (j >= first && j < end) owned_rows_.push_back(static_cast<int>(rows.size()));
     if ((j >= first && j < end) || needed[j]) rows.push_back(j);
+  }
   local_.count = static_cast<int>(rows.size());
   local_.x = select_rows(all.x, rows, "x");
   local_.v = select_rows(all.v, rows, "v");
@@ -231,8 +233,41 @@ double MpiHalo<Dim>::min_over_ranks(double value) {
 }
 
 template <int Dim>
-void MpiHalo<Dim>::sum_over_ranks(double* values, int count) {
-  MPI_Allreduce(MPI_IN_PLACE, values, count, MPI_DOUBLE, MPI_SUM, comm_);
+void MpiHalo<Dim>::sum_walls(const WallPartials& partials, int slots, double* sums) {
+  // The active rows of the owned particles: global id, slot, the columns. Every rank gathers
+  // all of them, ranks in order: ascending global id, as in one process.
+  const auto value = mirror_on_host(partials.value);
+  const auto active = mirror_on_host(partials.active);
+  const int columns = static_cast<int>(value.extent(2));
+  const int row = 2 + columns;
+  std::vector<double> mine;
+  for (int o = 0; o < owned_; ++o)
+    for (int w = 0; w < slots; ++w) {
+      const int i = owned_rows_[o];
+      if (!active(i, w)) continue;
+      mine.push_back(starts_[rank_] + o);
+      mine.push_back(w);
+      for (int k = 0; k < columns; ++k) mine.push_back(value(i, w, k));
+    }
+  int count = static_cast<int>(mine.size());
+  std::vector<int> counts(ranks_), offsets(ranks_, 0);
+  MPI_Allgather(&count, 1, MPI_INT, counts.data(), 1, MPI_INT, comm_);
+  for (int r = 1; r < ranks_; ++r) offsets[r] = offsets[r - 1] + counts[r - 1];
+  std::vector<double> rows(offsets.back() + counts.back());
+  MPI_Allgatherv(mine.data(), count, MPI_DOUBLE, rows.data(), counts.data(), offsets.data(), MPI_DOUBLE, comm_);
+  // sum_wall_partials's arithmetic (kernels/walls.cpp): each block from 0 in id order, then
+  // every block, empty ones too, in block order.
+  const int blocks = (total_ + kWallBlock - 1) / kWallBlock;
+  std::vector<double> block(static_cast<std::size_t>(blocks) * slots * columns, 0.0);
+  for (std::size_t r = 0; r < rows.size(); r += row) {
+    const int id = static_cast<int>(rows[r]), w = static_cast<int>(rows[r + 1]);
+    double* s = &block[(static_cast<std::size_t>(id / kWallBlock) * slots + w) * columns];
+    for (int k = 0; k < columns; ++k) s[k] += rows[r + 2 + k];
+  }
+  for (int k = 0; k < slots * columns; ++k) sums[k] = 0.0;
+  for (int b = 0; b < blocks; ++b)
+    for (int w = 0; w < slots; ++w)
+      for (int k = 0; k < columns; ++k) sums[w * columns + k] += block[(static_cast<std::size_t>(b) * slots + w) * columns + k];
 }
 
 template class MpiHalo<2>;

@@ -37,13 +37,13 @@ class MpiHalo : public HaloHook<Dim> {
   void check_ghosts(const Particles<Dim>& p) override;
   double max_over_ranks(double value) override;
   double min_over_ranks(double value) override;
-  void sum_over_ranks(double* values, int count) override;
+  void sum_walls(const WallPartials& partials, int slots, double* sums) override;
 
  private:
   static constexpr int kStateDoubles = 2 * Dim + kSpinDim<Dim>;  // x, v, omega
 
   MPI_Comm comm_;
-  int rank_ = 0, ranks_ = 1, owned_ = 0;
+  int rank_ = 0, ranks_ = 1, owned_ = 0, total_ = 0;
   double margin_ = 0;
   std::vector<int> starts_;
   Particles<Dim> local_;
@@ -55,6 +55,7 @@ class MpiHalo : public HaloHook<Dim> {
   std::vector<int> send_index_, receive_index_;
   std::vector<int> send_counts_, send_offsets_, receive_counts_, receive_offsets_;
   std::vector<double> send_buffer_, receive_buffer_;
+  std::vector<int> owned_rows_;  // local index of each owned particle, ascending
 };
 
 extern template class MpiHalo<2>;

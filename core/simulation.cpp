@@ -228,12 +228,8 @@ void Simulation<Dim>::evaluate_forces(double dt) {
       const ProfilingRegion region(kMembraneRegion);
       membrane_->add_forces(particles_, config_.law, dt, wall_partials_, walls_.count);
     }
-    if (halo_) {
-      sum_wall_partials(wall_partials_, wall_block_sums_, particles_.count, slots, tallies_.wall_sums, halo_->ghosts());
-      sum_walls_over_ranks(slots);
-    } else {
-      sum_wall_partials(wall_partials_, wall_block_sums_, particles_.count, slots, tallies_.wall_sums);
-    }
+    if (halo_) sum_walls_over_ranks(slots);
+    else sum_wall_partials(wall_partials_, wall_block_sums_, particles_.count, slots, tallies_.wall_sums);
   }
   tally_forces(slots);
   loads_on_host_ = false;
@@ -248,8 +244,7 @@ void Simulation<Dim>::evaluate_forces(double dt) {
 template <int Dim>
 void Simulation<Dim>::sum_walls_over_ranks(int slots) {
   auto sums = Kokkos::create_mirror_view(tallies_.wall_sums);
-  copy_to_host(sums, tallies_.wall_sums);
-  halo_->sum_over_ranks(sums.data(), slots * WallColumn<Dim>::kCount);
+  halo_->sum_walls(wall_partials_, slots, sums.data());
   copy_to_device(tallies_.wall_sums, sums);
 }
 

@@ -248,7 +248,7 @@ class Simulation {
   int wall_slots() const { return walls_.count + (membrane_ ? 1 : 0); }
   void evaluate_forces(double dt);
   void after_rebuild();
-  // With a halo: the ghosts' wall rows out of the partials, and the sums added across ranks.
+  // With a halo: the wall sums of the whole model, from every rank's owned particles.
   void sum_walls_over_ranks(int slots);
   bool gravity_on() const {
     bool on = false;

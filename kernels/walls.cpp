@@ -54,10 +54,9 @@ void add_wall_forces(const Particles<Dim>& p, const WallSet<Dim>& walls, const C
 }
 
 void sum_wall_partials(const WallPartials& partials, const Kokkos::View<double***>& block_sums, int particles,
-                       int walls, const Kokkos::View<double*>& sums, const Kokkos::View<unsigned char*>& skip) {
+                       int walls, const Kokkos::View<double*>& sums) {
   constexpr int kBlock = kWallBlock;
   auto partial = partials.value; auto active = partials.active;
-  const bool skipping = skip.extent(0) > 0;
   const int columns = static_cast<int>(partial.extent(2));
   const int blocks = (particles + kBlock - 1) / kBlock;
   Kokkos::parallel_for("wall_block_sums", blocks, KOKKOS_LAMBDA(int b) {
@@ -66,7 +65,7 @@ void sum_wall_partials(const WallPartials& partials, const Kokkos::View<double**
       double s[kMaxWallColumns];
       for (int k = 0; k < columns; ++k) s[k] = 0.0;
       for (int i = b * kBlock; i < end; ++i)
-        if (active(i, w) && !(skipping && skip(i)))
+        if (active(i, w))
           for (int k = 0; k < columns; ++k) s[k] += partial(i, w, k);
       for (int k = 0; k < columns; ++k) block_sums(b, w, k) = s[k];
     }

@@ -99,12 +99,10 @@ extern template void add_wall_forces<3>(const Particles<3>&, const WallSet<3>&, 
 // Sums the active rows of the partials over particles in fixed blocks, in particle order
 // (deterministic on every backend), into sums(w * columns + k) on the device: no read-back.
 // block_sums must have (particles + kWallBlock - 1) / kWallBlock rows.
-// skip, when given: particles whose rows are left out (a rank's ghosts, core/halo_hook.hpp).
 constexpr int kWallBlock = 256;
 constexpr int kMaxWallColumns = 8;
 static_assert(WallColumn<3>::kCount <= kMaxWallColumns, "a block sum holds every column");
 void sum_wall_partials(const WallPartials& partials, const Kokkos::View<double***>& block_sums, int particles,
-                       int walls, const Kokkos::View<double*>& sums,
-                       const Kokkos::View<unsigned char*>& skip = Kokkos::View<unsigned char*>());
+                       int walls, const Kokkos::View<double*>& sums);
 
 }  // namespace fjdem

@@ -3,9 +3,8 @@
 // Every rank packs the scene's specimen (packing is deterministic), installs its flat joints and
 // loads it between two platens closing at loading.platen_speed for STEPS steps, each rank on its
 // part of the particles (core/halo_mpi.hpp). Rank 0 then runs the same steps in one process and
-// compares: every particle's position, velocity and spin, and the crack table, must be equal to
-// the bit; the platen forces, summed in another grouping of the particles, must agree to
-// round-off. Exit code 0 when they do, 1 when not, 2 for bad input.
+// compares: every particle's position, velocity and spin, the crack table and the platen force
+// must be equal to the bit. Exit code 0 when they are, 1 when not, 2 for bad input.
 #include <mpi.h>
 
 #include <Kokkos_Core.hpp>
@@ -185,16 +184,15 @@ int check(const Scene& scene, long steps, double margin_radii, int rank, int ran
     const double force_difference = std::fabs(platen_force - one_force) / std::max(1e-300, std::fabs(one_force));
     const bool same_state = differing == 0 && gathered.size() == reference.size();
     const bool same_cracks = a == b;
-    // The platen force is a sum of about a hundred contact forces in blocks of another grouping:
-    // a few units of round-off (2.2e-16) per term at most.
-    const bool force_close = force_difference < 1e-12;
+    // The wall sums are made from every rank's rows as one process makes them: to the bit.
+    const bool force_close = std::memcmp(&platen_force, &one_force, sizeof(double)) == 0;
     std::printf("%dD, %d ranks: %d particles, at most %d ghosts on a rank, %ld steps, %d rebuilds, %zu cracks\n", Dim,
                 ranks, all.count, most_ghosts, steps, rebuilds, b.size());
     std::printf("  x, v, omega of every particle equal to the single process's: %s (%ld of %zu values differ)\n",
                 same_state ? "yes" : "NO", differing, reference.size());
     std::printf("  crack table equal: %s (%zu against %zu)\n", same_cracks ? "yes" : "NO", a.size(), b.size());
     std::printf("  top platen force %.17g against %.17g: relative difference %.3g (%s)\n", platen_force, one_force,
-                force_difference, force_close ? "round-off" : "TOO LARGE");
+                force_difference, force_close ? "equal" : "NOT EQUAL");
     result = same_state && same_cracks && force_close && !b.empty() ? 0 : 1;
     if (b.empty()) std::printf("  no crack formed: run more steps\n");
   }
