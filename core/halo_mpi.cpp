@@ -174,6 +174,7 @@ MpiHalo<Dim>::MpiHalo(MPI_Comm comm, const Particles<Dim>& all, double reach, do
 
 template <int Dim>
 void MpiHalo<Dim>::exchange(Particles<Dim>& p) {
+  const double start = MPI_Wtime();
   constexpr int spin = kSpinDim<Dim>;
   auto x = mirror_on_host(p.x);
   auto v = mirror_on_host(p.v);
@@ -195,6 +196,7 @@ void MpiHalo<Dim>::exchange(Particles<Dim>& p) {
   copy_to_device(p.x, x);
   copy_to_device(p.v, v);
   copy_to_device(p.omega, omega);
+  communication_seconds_ += MPI_Wtime() - start;
 }
 
 template <int Dim>
@@ -234,6 +236,7 @@ double MpiHalo<Dim>::min_over_ranks(double value) {
 
 template <int Dim>
 void MpiHalo<Dim>::sum_walls(const WallPartials& partials, int slots, double* sums) {
+  const double start = MPI_Wtime();
   // The active rows of the owned particles: global id, slot, the columns. Every rank gathers
   // all of them, ranks in order: ascending global id, as in one process.
   const auto value = mirror_on_host(partials.value);
@@ -268,6 +271,7 @@ void MpiHalo<Dim>::sum_walls(const WallPartials& partials, int slots, double* su
   for (int b = 0; b < blocks; ++b)
     for (int w = 0; w < slots; ++w)
       for (int k = 0; k < columns; ++k) sums[w * columns + k] += block[(static_cast<std::size_t>(b) * slots + w) * columns + k];
+  communication_seconds_ += MPI_Wtime() - start;
 }
 
 template class MpiHalo<2>;

@@ -30,6 +30,8 @@ class MpiHalo : public HaloHook<Dim> {
   int ghost_count() const { return local_.count - owned_; }
   // The first global id of each rank, and the total count after the last.
   const std::vector<int>& range_starts() const { return starts_; }
+  // Wall-clock seconds spent in this rank's exchanges and wall sums (packing, MPI, unpacking).
+  double communication_seconds() const { return communication_seconds_; }
 
   const Kokkos::View<int*>& global_ids() const override { return global_id_; }
   const Kokkos::View<unsigned char*>& ghosts() const override { return ghost_; }
@@ -44,7 +46,7 @@ class MpiHalo : public HaloHook<Dim> {
 
   MPI_Comm comm_;
   int rank_ = 0, ranks_ = 1, owned_ = 0, total_ = 0;
-  double margin_ = 0;
+  double margin_ = 0, communication_seconds_ = 0;
   std::vector<int> starts_;
   Particles<Dim> local_;
   Kokkos::View<int*> global_id_;

@@ -1,10 +1,12 @@
 // The distributed time loop against the single process (issue 21; docs/scaling.md), run as
-//   mpirun -np N fjdem_mpi_check SCENE STEPS [--set key=value ...] [--margin RADII]
+//   mpirun -np N fjdem_mpi_check SCENE STEPS [--set key=value ...] [--margin RADII] [--rate]
 // Every rank packs the scene's specimen (packing is deterministic), installs its flat joints and
 // loads it between two platens closing at loading.platen_speed for STEPS steps, each rank on its
 // part of the particles (core/halo_mpi.hpp). Rank 0 then runs the same steps in one process and
 // compares: every particle's position, velocity and spin, the crack table and the platen force
 // must be equal to the bit. Exit code 0 when they are, 1 when not, 2 for bad input.
+// With --rate there is no comparison: the steps are timed (bench/mpi_scaling.sh), and the
+// specimen may come from a file (specimen.load_from).
 #include <mpi.h>
 
 #include <Kokkos_Core.hpp>
@@ -21,6 +23,7 @@
 #include "core/halo_mpi.hpp"
 #include "core/simulation.hpp"
 #include "core/transfer.hpp"
+#include "io/output.hpp"
 #include "io/scene.hpp"
 #include "lab/laboratory_test.hpp"
 #include "lab/packing.hpp"
@@ -105,9 +108,10 @@ std::vector<double> state_rows(const Particles<Dim>& p, int count) {
 using CrackKey = std::tuple<long, int, int, int, int>;  // step, first, second, element, type
 
 template <int Dim>
-int check(const Scene& scene, long steps, double margin_radii, int rank, int ranks) {
+int check(const Scene& scene, long steps, double margin_radii, bool rate, int rank, int ranks) {
   Progress quiet(false, 1.0);
-  const SpecimenData specimen = pack_specimen<Dim>(scene, quiet);
+  const SpecimenData specimen =
+      scene.specimen.load_from.empty() ? pack_specimen<Dim>(scene, quiet) : read_specimen(scene.specimen.load_from);
   const Particles<Dim> all = particles_from_specimen<Dim>(specimen, scene.material.density);
   const SimulationConfig config = config_for<Dim>(scene, specimen, all);
   const WallSet<Dim> walls = platens<Dim>(scene, specimen);
@@ -122,10 +126,27 @@ int check(const Scene& scene, long steps, double margin_radii, int rank, int ran
   Simulation<Dim> sim(halo->local_particles(), walls, config, halo);
   if (config.flat_joints) sim.install_flat_joints(installation(scene, config.range));
   std::vector<Crack> cracks;
+  MPI_Barrier(MPI_COMM_WORLD);
+  const double start = MPI_Wtime();
   for (long s = 0; s < steps; ++s) {
     sim.step();
     if ((s + 1) % 100 == 0 || s + 1 == steps)
       for (const Crack& c : sim.drain_cracks()) cracks.push_back(c);
+  }
+  MPI_Barrier(MPI_COMM_WORLD);
+  const double seconds = MPI_Wtime() - start;
+  if (rate) {
+    double communication = halo->communication_seconds(), most = 0;
+    MPI_Reduce(&communication, &most, 1, MPI_DOUBLE, MPI_MAX, 0, MPI_COMM_WORLD);
+    int ghosts = halo->ghost_count(), ghost_sum = 0, ghost_most = 0;
+    MPI_Reduce(&ghosts, &ghost_sum, 1, MPI_INT, MPI_SUM, 0, MPI_COMM_WORLD);
+    MPI_Reduce(&ghosts, &ghost_most, 1, MPI_INT, MPI_MAX, 0, MPI_COMM_WORLD);
+    if (rank == 0)
+      std::printf("%dD, %d ranks: %d particles, ghosts %.1f %% of the owned (at most %d on a rank), %ld steps in %.2f s: "
+                  "%.4g particle-steps/s, %.3g ms a step, exchange and wall sums %.1f %% (slowest rank)\n",
+                  Dim, ranks, all.count, 100.0 * ghost_sum / all.count, ghost_most, steps, seconds,
+                  static_cast<double>(all.count) * steps / seconds, 1e3 * seconds / steps, 100.0 * most / seconds);
+    return 0;
   }
   const double platen_force = sim.wall_loads()[1].normal_force;
   const int rebuilds = sim.neighbors().rebuilds();
@@ -214,15 +235,18 @@ int main(int argc, char** argv) {
       if (argc < 3) throw InputError("usage: fjdem_mpi_check SCENE STEPS [--set key=value ...]");
       std::vector<std::string> overrides;
       double margin_radii = 4;  // the ghost margin in mean radii (core/halo_mpi.hpp)
-      for (int k = 3; k + 1 < argc; k += 2) {
-        if (std::string(argv[k]) == "--set") overrides.push_back(argv[k + 1]);
-        else if (std::string(argv[k]) == "--margin") margin_radii = std::stod(argv[k + 1]);
-        else throw InputError(std::string("unknown option ") + argv[k] + "; allowed: --set key=value, --margin RADII");
+      bool rate = false;
+      for (int k = 3; k < argc; ++k) {
+        const std::string option = argv[k];
+        if (option == "--rate") rate = true;
+        else if (option == "--set" && k + 1 < argc) overrides.push_back(argv[++k]);
+        else if (option == "--margin" && k + 1 < argc) margin_radii = std::stod(argv[++k]);
+        else throw InputError("unknown option " + option + "; allowed: --set key=value, --margin RADII, --rate");
       }
       const Scene scene = load_scene(argv[1], overrides);
       const long steps = std::stol(argv[2]);
-      code = scene.dimension == 2 ? check<2>(scene, steps, margin_radii, rank, ranks)
-                                 : check<3>(scene, steps, margin_radii, rank, ranks);
+      code = scene.dimension == 2 ? check<2>(scene, steps, margin_radii, rate, rank, ranks)
+                                 : check<3>(scene, steps, margin_radii, rate, rank, ranks);
     } catch (const InputError& e) {
       if (rank == 0) std::fprintf(stderr, "fjdem_mpi_check: error: %s\n", e.what());
       code = 2;
