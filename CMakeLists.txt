@@ -204,11 +204,14 @@ if(FJDEM_BUILD_TESTS)
                              ENVIRONMENT "OMP_NUM_THREADS=1;OMPI_ALLOW_RUN_AS_ROOT=1;OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1")
       endforeach()
     endfunction()
-    # Big enough that a rank's ghosts are a part of the other ranks' particles, long enough for
-    # hundreds of cracks and several neighbour rebuilds.
-    fjdem_mpi_case(bonded_2d ${CMAKE_CURRENT_SOURCE_DIR}/scenes/tests/small_bonded_2d.toml 12000 --margin 6
+    # Big enough that a rank's ghosts are a small part of the other ranks' particles, long enough
+    # for hundreds of cracks and several neighbour rebuilds (each one chooses the ghosts again).
+    fjdem_mpi_case(bonded_2d ${CMAKE_CURRENT_SOURCE_DIR}/scenes/tests/small_bonded_2d.toml 12000
                    --set specimen.width=0.02 --set specimen.height=0.04)
-    fjdem_mpi_case(bonded_3d ${CMAKE_CURRENT_SOURCE_DIR}/scenes/ucs_3d_redbed.toml 4000 --margin 4
+    # Platens four times faster: the specimen breaks up, 122 rebuilds, and ghosts arrive.
+    fjdem_mpi_case(fast_2d ${CMAKE_CURRENT_SOURCE_DIR}/scenes/tests/small_bonded_2d.toml 7000
+                   --set loading.platen_speed=0.2)
+    fjdem_mpi_case(bonded_3d ${CMAKE_CURRENT_SOURCE_DIR}/scenes/ucs_3d_redbed.toml 4000
                    --set specimen.width=0.02 --set specimen.height=0.04 --set specimen.mean_radius=1.5e-3
                    --set flat_joint.tensile_strength=3e6 --set flat_joint.cohesion=4.5e6)
   endif()

@@ -6,13 +6,12 @@
 # 36.5 x 73 mm (about 20,000 spheres) and 29 x 58 mm (about 10,000).
 #   bench/mpi_scaling.sh                 strong: 20k on 1 and 2 ranks; weak: 10k on 1, 20k on 2
 # Environment: BUILD (default build/serial, configured with FJDEM_ENABLE_MPI), STEPS (300),
-# OUT (default /tmp/fjdem_mpi_scaling: the packs, reused), MARGIN (ghost margin in mean radii, 2).
+# OUT (default /tmp/fjdem_mpi_scaling: the packs, reused).
 set -euo pipefail
 repo=$(cd "$(dirname "$0")/.." && pwd)
 build=${BUILD:-$repo/build/serial}
 steps=${STEPS:-300}
 out=${OUT:-/tmp/fjdem_mpi_scaling}
-margin=${MARGIN:-2}
 scene=$repo/scenes/ucs_3d_redbed.toml
 export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMP_NUM_THREADS=1
 mkdir -p "$out"
@@ -26,7 +25,7 @@ pack p20k 0.036476 0.072952
 pack p10k 0.028951 0.057902
 
 rate() {  # ranks pack width height
-  mpirun -np "$1" --oversubscribe --bind-to none "$build/fjdem_mpi_check" "$scene" "$steps" --rate --margin "$margin" \
+  mpirun -np "$1" --oversubscribe --bind-to none "$build/fjdem_mpi_check" "$scene" "$steps" --rate \
     --set specimen.width="$3" --set specimen.height="$4" --set specimen.load_from="\"$out/$2.h5\"" \
     --set acoustic_emission.enabled=false --set fabric.enabled=false
 }

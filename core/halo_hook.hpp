@@ -2,9 +2,11 @@
 // loop without the loop knowing MPI: Simulation holds one HaloHook and calls it at fixed points of
 // a step. Its particles are the rank's own and ghosts (copies of other ranks' particles near its
 // own), in ascending global id, so a particle's contacts are gathered in the single process's
-// order. The MPI implementation is core/halo_mpi.hpp, built with FJDEM_ENABLE_MPI.
+// order; the ghosts are chosen again at each neighbour rebuild. The MPI implementation is
+// core/halo_mpi.hpp, built with FJDEM_ENABLE_MPI.
 #pragma once
 #include <Kokkos_Core.hpp>
+#include <vector>
 
 #include "core/particles.hpp"
 #include "kernels/walls.hpp"
@@ -23,9 +25,15 @@ class HaloHook {
   virtual const Kokkos::View<unsigned char*>& ghosts() const = 0;
   // After the drift: the ghosts get their owners' x, v and omega, bit for bit.
   virtual void exchange(Particles<Dim>& p) = 0;
-  // At each neighbour rebuild: throws a RuntimeError if the ghosts chosen at the start may no
-  // longer hold every particle a contact of an owned one can reach.
-  virtual void check_ghosts(const Particles<Dim>& p) = 0;
+  // At each neighbour rebuild, before the list is built: the ghosts chosen again, every particle
+  // of another rank within the list's reach of an owned one now. Returns the new local particles
+  // (owned and ghosts in ascending global id, with their present state) and, for each, its index
+  // among the old ones (-1: it arrived).
+  struct Regathered {
+    Particles<Dim> particles;
+    std::vector<int> from_old;
+  };
+  virtual Regathered choose_ghosts(const Particles<Dim>& p) = 0;
   // Decisions every rank must take alike: exact (a maximum or minimum of exact values).
   virtual double max_over_ranks(double value) = 0;
   virtual double min_over_ranks(double value) = 0;

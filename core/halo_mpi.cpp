@@ -2,29 +2,12 @@
 
 #include <algorithm>
 #include <cmath>
-#include <sstream>
 
-#include "core/errors.hpp"
 #include "core/transfer.hpp"
 
 namespace fjdem {
 
 namespace {
-
-// Rows `rows` of a View into a new View of those rows, on the host side of both.
-template <class View>
-View select_rows(const View& from, const std::vector<int>& rows, const char* label) {
-  const auto source = mirror_on_host(from);
-  View to(std::string(label), rows.size());
-  auto target = Kokkos::create_mirror_view(to);
-  for (std::size_t r = 0; r < rows.size(); ++r) {
-    if constexpr (static_cast<int>(View::rank) == 1) target(r) = source(rows[r]);
-    else
-      for (std::size_t k = 0; k < source.extent(1); ++k) target(r, k) = source(rows[r], k);
-  }
-  copy_to_device(to, target);
-  return to;
-}
 
 std::vector<int> offsets_of(const std::vector<int>& counts) {
   std::vector<int> offsets(counts.size(), 0);
@@ -32,65 +15,55 @@ std::vector<int> offsets_of(const std::vector<int>& counts) {
   return offsets;
 }
 
-}  // namespace
-
+// Which of the `candidates` (Dim coordinates each) lie within `width` of one of the `points`:
+// a grid of cells that wide over the points, each candidate tested against the 3^Dim cells about it.
 template <int Dim>
-MpiHalo<Dim>::MpiHalo(MPI_Comm comm, const Particles<Dim>& all, double reach, double margin)
-    : comm_(comm), margin_(margin) {
-  MPI_Comm_rank(comm_, &rank_);
-  MPI_Comm_size(comm_, &ranks_);
-  const int n = total_ = all.count;
-  starts_.resize(ranks_ + 1);
-  for (int r = 0; r <= ranks_; ++r) starts_[r] = static_cast<int>(static_cast<long>(n) * r / ranks_);
-  const int first = starts_[rank_], end = starts_[rank_ + 1];
-  owned_ = end - first;
-
-  // Ghosts: every particle of another rank within reach + margin of an owned one, found on a
-  // grid of cells that wide.
-  const auto x = mirror_on_host(all.x);
-  const double width = reach + margin;
+std::vector<char> within(const std::vector<double>& points, const std::vector<double>& candidates, double width) {
+  const std::size_t n = points.size() / Dim, m = candidates.size() / Dim;
+  std::vector<char> near(m, 0);
+  if (n == 0 || m == 0) return near;
   double lo[Dim], hi[Dim];
   for (int k = 0; k < Dim; ++k) {
-    lo[k] = hi[k] = n > 0 ? x(0, k) : 0.0;
-    for (int i = 1; i < n; ++i) {
-      lo[k] = std::min(lo[k], x(i, k));
-      hi[k] = std::max(hi[k], x(i, k));
+    lo[k] = hi[k] = points[k];
+    for (std::size_t i = 1; i < n; ++i) {
+      lo[k] = std::min(lo[k], points[i * Dim + k]);
+      hi[k] = std::max(hi[k], points[i * Dim + k]);
     }
   }
   int cells[Dim];
   long cell_count = 1;
   for (int k = 0; k < Dim; ++k) {
-    cells[k] = std::max(1, static_cast<int>((hi[k] - lo[k]) / width));
+    cells[k] = std::max(1, std::min(1 << 20, static_cast<int>((hi[k] - lo[k]) / width)));
     cell_count *= cells[k];
   }
-  auto cell_of = [&](int i, int k) { return std::min(cells[k] - 1, static_cast<int>((x(i, k) - lo[k]) / width)); };
+  auto cell_of = [&](const double* x, int k) {
+    return std::max(0, std::min(cells[k] - 1, static_cast<int>(std::floor((x[k] - lo[k]) / width))));
+  };
   auto flat = [&](const int* c) {
     long f = 0;
     for (int k = Dim - 1; k >= 0; --k) f = f * cells[k] + c[k];
     return f;
   };
-  std::vector<int> cell_start(cell_count + 1, 0), in_cell(n);
-  for (int i = 0; i < n; ++i) {
+  std::vector<int> start(cell_count + 1, 0), in_cell(n);
+  auto cell_index = [&](const double* x) {
     int c[Dim];
-    for (int k = 0; k < Dim; ++k) c[k] = cell_of(i, k);
-    ++cell_start[flat(c) + 1];
-  }
-  for (long c = 0; c < cell_count; ++c) cell_start[c + 1] += cell_start[c];
-  {
-    std::vector<int> fill(cell_start.begin(), cell_start.end() - 1);
-    for (int i = 0; i < n; ++i) {
-      int c[Dim];
-      for (int k = 0; k < Dim; ++k) c[k] = cell_of(i, k);
-      in_cell[fill[flat(c)]++] = i;
+    for (int k = 0; k < Dim; ++k) c[k] = cell_of(x, k);
+    return flat(c);
+  };
+  for (std::size_t i = 0; i < n; ++i) ++start[cell_index(&points[i * Dim]) + 1];
+  for (long c = 0; c < cell_count; ++c) start[c + 1] += start[c];
+  std::vector<int> fill(start.begin(), start.end() - 1);
+  for (std::size_t i = 0; i < n; ++i) in_cell[fill[cell_index(&points[i * Dim])]++] = static_cast<int>(i);
+  for (std::size_t j = 0; j < m; ++j) {
+    const double* y = &candidates[j * Dim];
+    // Cells beyond the grid's edge are clamped to it, so a candidate outside the points' box
+    // still meets the points of the edge cells (the distance test decides).
+    int c[Dim], d[Dim];
+    for (int k = 0; k < Dim; ++k) {
+      c[k] = cell_of(y, k);
+      d[k] = -1;
     }
-  }
-  std::vector<char> needed(n, 0);
-  for (int i = first; i < end; ++i) {
-    int c[Dim];
-    for (int k = 0; k < Dim; ++k) c[k] = cell_of(i, k);
-    int d[Dim];
-    for (int k = 0; k < Dim; ++k) d[k] = -1;
-    while (true) {  // the 3^Dim cells around
+    while (!near[j]) {
       int nc[Dim];
       bool inside = true;
       for (int k = 0; k < Dim; ++k) {
@@ -99,12 +72,10 @@ MpiHalo<Dim>::MpiHalo(MPI_Comm comm, const Particles<Dim>& all, double reach, do
       }
       if (inside) {
         const long f = flat(nc);
-        for (int s = cell_start[f]; s < cell_start[f + 1]; ++s) {
-          const int j = in_cell[s];
-          if ((j >= first && j < end) || needed[j]) continue;
+        for (int s = start[f]; s < start[f + 1] && !near[j]; ++s) {
           double r2 = 0;
-          for (int k = 0; k < Dim; ++k) r2 += (x(i, k) - x(j, k)) * (x(i, k) - x(j, k));
-          if (r2 < width * width) needed[j] = 1;
+          for (int k = 0; k < Dim; ++k) r2 += (points[in_cell[s] * Dim + k] - y[k]) * (points[in_cell[s] * Dim + k] - y[k]);
+          near[j] = r2 < width * width;
         }
       }
       int k = 0;
@@ -113,46 +84,107 @@ MpiHalo<Dim>::MpiHalo(MPI_Comm comm, const Particles<Dim>& all, double reach, do
       ++d[k];
     }
   }
+  return near;
+}
 
-  // The local particles in ascending global id, every field copied.
-  std::vector<int> rows;
-  for (int j = 0; j < n; ++j) {
-    if (j >= first && j < end) owned_rows_.push_back(static_cast<int>(rows.size()));
-    if ((j >= first && j < end) || needed[j]) rows.push_back(j);
-  }
-  local_.count = static_cast<int>(rows.size());
-  local_.x = select_rows(all.x, rows, "x");
-  local_.v = select_rows(all.v, rows, "v");
-  local_.force = select_rows(all.force, rows, "force");
-  local_.omega = select_rows(all.omega, rows, "omega");
-  local_.moment = select_rows(all.moment, rows, "moment");
-  local_.radius = select_rows(all.radius, rows, "radius");
-  local_.mass = select_rows(all.mass, rows, "mass");
-  local_.inertia = select_rows(all.inertia, rows, "inertia");
-  local_.fixed = select_rows(all.fixed, rows, "fixed");
-  global_id_ = Kokkos::View<int*>("global_id", rows.size());
-  ghost_ = Kokkos::View<unsigned char*>("ghost", rows.size());
-  {
-    auto id = Kokkos::create_mirror_view(global_id_);
-    auto ghost = Kokkos::create_mirror_view(ghost_);
-    for (std::size_t r = 0; r < rows.size(); ++r) {
-      id(r) = rows[r];
-      ghost(r) = rows[r] < first || rows[r] >= end;
+// A particle's whole state in a message: global id, x, v, omega, radius, mass, inertia, fixed.
+template <int Dim>
+constexpr int kParticleDoubles = 1 + 2 * Dim + kSpinDim<Dim> + 4;
+
+}  // namespace
+
+template <int Dim>
+MpiHalo<Dim>::MpiHalo(MPI_Comm comm, const Particles<Dim>& all, double reach, double margin)
+    : comm_(comm), width_(reach + margin) {
+  MPI_Comm_rank(comm_, &rank_);
+  MPI_Comm_size(comm_, &ranks_);
+  const int n = total_ = all.count;
+  starts_.resize(ranks_ + 1);
+  for (int r = 0; r <= ranks_; ++r) starts_[r] = static_cast<int>(static_cast<long>(n) * r / ranks_);
+  const int first = starts_[rank_], end = starts_[rank_ + 1];
+  owned_ = end - first;
+  const auto x = mirror_on_host(all.x);
+  std::vector<double> owned_x, all_x;
+  for (int i = 0; i < n; ++i)
+    for (int k = 0; k < Dim; ++k) {
+      all_x.push_back(x(i, k));
+      if (i >= first && i < end) owned_x.push_back(x(i, k));
     }
-    copy_to_device(global_id_, id);
-    copy_to_device(ghost_, ghost);
+  const std::vector<char> near = within<Dim>(owned_x, all_x, width_);
+  std::vector<int> ids;
+  for (int j = 0; j < n; ++j)
+    if ((j >= first && j < end) || near[j]) ids.push_back(j);
+
+  // Every field of those rows.
+  const int count = static_cast<int>(ids.size());
+  local_ = Particles<Dim>(count);
+  const auto v = mirror_on_host(all.v), force = mirror_on_host(all.force);
+  const auto omega = mirror_on_host(all.omega), moment = mirror_on_host(all.moment);
+  const auto radius = mirror_on_host(all.radius), mass = mirror_on_host(all.mass);
+  const auto inertia = mirror_on_host(all.inertia);
+  const auto fixed = mirror_on_host(all.fixed);
+  auto lx = Kokkos::create_mirror_view(local_.x), lv = Kokkos::create_mirror_view(local_.v);
+  auto lf = Kokkos::create_mirror_view(local_.force);
+  auto lo = Kokkos::create_mirror_view(local_.omega), lm = Kokkos::create_mirror_view(local_.moment);
+  auto lr = Kokkos::create_mirror_view(local_.radius), lmass = Kokkos::create_mirror_view(local_.mass);
+  auto li = Kokkos::create_mirror_view(local_.inertia);
+  auto lfix = Kokkos::create_mirror_view(local_.fixed);
+  for (int r = 0; r < count; ++r) {
+    const int i = ids[r];
+    for (int k = 0; k < Dim; ++k) {
+      lx(r, k) = x(i, k);
+      lv(r, k) = v(i, k);
+      lf(r, k) = force(i, k);
+    }
+    for (int k = 0; k < kSpinDim<Dim>; ++k) {
+      lo(r, k) = omega(i, k);
+      lm(r, k) = moment(i, k);
+    }
+    lr(r) = radius(i);
+    lmass(r) = mass(i);
+    li(r) = inertia(i);
+    lfix(r) = fixed(i);
   }
-  x_at_start_ = typename Particles<Dim>::Vectors("x_at_start", local_.count);
-  Kokkos::deep_copy(x_at_start_, local_.x);
+  copy_to_device(local_.x, lx);
+  copy_to_device(local_.v, lv);
+  copy_to_device(local_.force, lf);
+  copy_to_device(local_.omega, lo);
+  copy_to_device(local_.moment, lm);
+  copy_to_device(local_.radius, lr);
+  copy_to_device(local_.mass, lmass);
+  copy_to_device(local_.inertia, li);
+  copy_to_device(local_.fixed, lfix);
+  adopt(ids);
+}
+
+template <int Dim>
+void MpiHalo<Dim>::adopt(const std::vector<int>& ids) {
+  ids_ = ids;
+  const int first = starts_[rank_], end = starts_[rank_ + 1];
+  owned_rows_.clear();
+  global_id_ = Kokkos::View<int*>("global_id", ids.size());
+  ghost_ = Kokkos::View<unsigned char*>("ghost", ids.size());
+  auto id = Kokkos::create_mirror_view(global_id_);
+  auto ghost = Kokkos::create_mirror_view(ghost_);
+  for (std::size_t r = 0; r < ids.size(); ++r) {
+    id(r) = ids[r];
+    ghost(r) = ids[r] < first || ids[r] >= end;
+    if (!ghost(r)) owned_rows_.push_back(static_cast<int>(r));
+  }
+  copy_to_device(global_id_, id);
+  copy_to_device(ghost_, ghost);
+  most_ghosts_ = std::max(most_ghosts_, ghost_count());
 
   // The exchange plan. Ghosts in ascending id come grouped by owner, in rank order; each owner
   // learns which of its particles a rank wants from the ids it is sent.
   std::vector<int> request_counts(ranks_, 0), requested;
-  for (std::size_t r = 0; r < rows.size(); ++r) {
-    if (rows[r] >= first && rows[r] < end) continue;
-    const int owner = static_cast<int>(std::upper_bound(starts_.begin(), starts_.end(), rows[r]) - starts_.begin()) - 1;
+  receive_index_.clear();
+  send_index_.clear();
+  for (std::size_t r = 0; r < ids.size(); ++r) {
+    if (!ghost(r)) continue;
+    const int owner = static_cast<int>(std::upper_bound(starts_.begin(), starts_.end(), ids[r]) - starts_.begin()) - 1;
     ++request_counts[owner];
-    requested.push_back(rows[r]);
+    requested.push_back(ids[r]);
     receive_index_.push_back(static_cast<int>(r));
   }
   std::vector<int> wanted_counts(ranks_, 0);
@@ -161,10 +193,12 @@ MpiHalo<Dim>::MpiHalo(MPI_Comm comm, const Particles<Dim>& all, double reach, do
   std::vector<int> wanted(wanted_offsets.back() + wanted_counts.back());
   MPI_Alltoallv(requested.data(), request_counts.data(), request_offsets.data(), MPI_INT, wanted.data(),
                 wanted_counts.data(), wanted_offsets.data(), MPI_INT, comm_);
-  for (int id : wanted) send_index_.push_back(static_cast<int>(std::lower_bound(rows.begin(), rows.end(), id) - rows.begin()));
+  for (int w : wanted) send_index_.push_back(static_cast<int>(std::lower_bound(ids.begin(), ids.end(), w) - ids.begin()));
+  send_counts_.assign(ranks_, 0);
+  receive_counts_.assign(ranks_, 0);
   for (int r = 0; r < ranks_; ++r) {
-    send_counts_.push_back(wanted_counts[r] * kStateDoubles);
-    receive_counts_.push_back(request_counts[r] * kStateDoubles);
+    send_counts_[r] = wanted_counts[r] * kStateDoubles;
+    receive_counts_[r] = request_counts[r] * kStateDoubles;
   }
   send_offsets_ = offsets_of(send_counts_);
   receive_offsets_ = offsets_of(receive_counts_);
@@ -200,24 +234,141 @@ void MpiHalo<Dim>::exchange(Particles<Dim>& p) {
 }
 
 template <int Dim>
-void MpiHalo<Dim>::check_ghosts(const Particles<Dim>& p) {
-  const auto x = mirror_on_host(p.x);
-  const auto x0 = mirror_on_host(x_at_start_);
-  const auto ghost = mirror_on_host(ghost_);
-  double moved = 0;
-  for (int i = 0; i < p.count; ++i) {
-    if (ghost(i)) continue;  // its owner checks it
-    double d2 = 0;
-    for (int k = 0; k < Dim; ++k) d2 += (x(i, k) - x0(i, k)) * (x(i, k) - x0(i, k));
-    moved = std::max(moved, std::sqrt(d2));
+typename HaloHook<Dim>::Regathered MpiHalo<Dim>::choose_ghosts(const Particles<Dim>& p) {
+  const double start = MPI_Wtime();
+  constexpr int spin = kSpinDim<Dim>, row = kParticleDoubles<Dim>;
+  const auto x = mirror_on_host(p.x), v = mirror_on_host(p.v), omega = mirror_on_host(p.omega);
+  const auto radius = mirror_on_host(p.radius), mass = mirror_on_host(p.mass), inertia = mirror_on_host(p.inertia);
+  const auto fixed = mirror_on_host(p.fixed);
+
+  // Every rank's box about its owned particles; each sends a rank the owned particles within the
+  // ghost width of that box (a superset of the ghosts it needs), which it then filters.
+  std::vector<double> owned_x;
+  double box[2 * Dim];
+  for (int k = 0; k < Dim; ++k) {
+    box[k] = 1e300;
+    box[Dim + k] = -1e300;
   }
-  moved = max_over_ranks(moved);
-  if (moved >= 0.5 * margin_) {
-    std::ostringstream msg;
-    msg << "a particle has moved " << moved << " m since the start, at least half the ghost margin " << margin_
-        << " m: the ghosts chosen at the start may miss a contact (re-partitioning is not built yet; give a larger margin)";
-    throw RuntimeError(msg.str());
+  for (int i : owned_rows_)
+    for (int k = 0; k < Dim; ++k) {
+      owned_x.push_back(x(i, k));
+      box[k] = std::min(box[k], x(i, k));
+      box[Dim + k] = std::max(box[Dim + k], x(i, k));
+    }
+  std::vector<double> boxes(2 * Dim * ranks_);
+  MPI_Allgather(box, 2 * Dim, MPI_DOUBLE, boxes.data(), 2 * Dim, MPI_DOUBLE, comm_);
+  std::vector<std::vector<double>> outgoing(ranks_);
+  for (int s = 0; s < ranks_; ++s) {
+    if (s == rank_) continue;
+    const double* b = &boxes[2 * Dim * s];
+    for (int o = 0; o < owned_; ++o) {
+      const int i = owned_rows_[o];
+      double d2 = 0;
+      for (int k = 0; k < Dim; ++k) {
+        const double gap = std::max({b[k] - x(i, k), x(i, k) - b[Dim + k], 0.0});
+        d2 += gap * gap;
+      }
+      if (d2 >= width_ * width_) continue;
+      auto& out = outgoing[s];
+      out.push_back(starts_[rank_] + o);
+      for (int k = 0; k < Dim; ++k) out.push_back(x(i, k));
+      for (int k = 0; k < Dim; ++k) out.push_back(v(i, k));
+      for (int k = 0; k < spin; ++k) out.push_back(omega(i, k));
+      out.insert(out.end(), {radius(i), mass(i), inertia(i), static_cast<double>(fixed(i))});
+    }
   }
+  std::vector<int> send_counts(ranks_), receive_counts(ranks_);
+  std::vector<double> send;
+  for (int s = 0; s < ranks_; ++s) {
+    send_counts[s] = static_cast<int>(outgoing[s].size());
+    send.insert(send.end(), outgoing[s].begin(), outgoing[s].end());
+  }
+  MPI_Alltoall(send_counts.data(), 1, MPI_INT, receive_counts.data(), 1, MPI_INT, comm_);
+  const std::vector<int> send_offsets = offsets_of(send_counts), receive_offsets = offsets_of(receive_counts);
+  std::vector<double> received(receive_offsets.back() + receive_counts.back());
+  MPI_Alltoallv(send.data(), send_counts.data(), send_offsets.data(), MPI_DOUBLE, received.data(),
+                receive_counts.data(), receive_offsets.data(), MPI_DOUBLE, comm_);
+  const std::size_t offered = received.size() / row;
+  std::vector<double> offered_x;
+  for (std::size_t c = 0; c < offered; ++c)
+    for (int k = 0; k < Dim; ++k) offered_x.push_back(received[c * row + 1 + k]);
+  const std::vector<char> near = within<Dim>(owned_x, offered_x, width_);
+
+  // The new local set: the owned particles and the near offers, merged by global id (the offers
+  // come rank after rank, each in ascending id: ascending overall).
+  std::vector<int> ids;
+  std::vector<int> source;  // >= 0: old local index of an owned particle; < 0: -(offer + 1)
+  std::size_t c = 0;
+  auto take_offers_below = [&](int limit) {
+    for (; c < offered && static_cast<int>(received[c * row]) < limit; ++c)
+      if (near[c]) {
+        ids.push_back(static_cast<int>(received[c * row]));
+        source.push_back(-static_cast<int>(c) - 1);
+      }
+  };
+  take_offers_below(starts_[rank_]);
+  for (int o = 0; o < owned_; ++o) {
+    ids.push_back(starts_[rank_] + o);
+    source.push_back(owned_rows_[o]);
+  }
+  take_offers_below(total_);
+
+  typename HaloHook<Dim>::Regathered result;
+  const int count = static_cast<int>(ids.size());
+  result.particles = Particles<Dim>(count);
+  Particles<Dim>& q = result.particles;
+  auto qx = Kokkos::create_mirror_view(q.x), qv = Kokkos::create_mirror_view(q.v);
+  auto qo = Kokkos::create_mirror_view(q.omega), qr = Kokkos::create_mirror_view(q.radius);
+  auto qm = Kokkos::create_mirror_view(q.mass), qi = Kokkos::create_mirror_view(q.inertia);
+  auto qfix = Kokkos::create_mirror_view(q.fixed);
+  auto qf = Kokkos::create_mirror_view(q.force), qmom = Kokkos::create_mirror_view(q.moment);
+  Kokkos::deep_copy(qf, 0.0);
+  Kokkos::deep_copy(qmom, 0.0);
+  const auto force = mirror_on_host(p.force), moment = mirror_on_host(p.moment);
+  result.from_old.resize(count);
+  for (int r = 0; r < count; ++r) {
+    const auto old = std::lower_bound(ids_.begin(), ids_.end(), ids[r]);
+    result.from_old[r] = old != ids_.end() && *old == ids[r] ? static_cast<int>(old - ids_.begin()) : -1;
+    arrivals_ += result.from_old[r] < 0;
+    if (source[r] >= 0) {
+      const int i = source[r];
+      for (int k = 0; k < Dim; ++k) {
+        qx(r, k) = x(i, k);
+        qv(r, k) = v(i, k);
+        qf(r, k) = force(i, k);
+      }
+      for (int k = 0; k < spin; ++k) {
+        qo(r, k) = omega(i, k);
+        qmom(r, k) = moment(i, k);
+      }
+      qr(r) = radius(i);
+      qm(r) = mass(i);
+      qi(r) = inertia(i);
+      qfix(r) = fixed(i);
+    } else {
+      const double* in = &received[(-source[r] - 1) * row + 1];
+      for (int k = 0; k < Dim; ++k) qx(r, k) = *in++;
+      for (int k = 0; k < Dim; ++k) qv(r, k) = *in++;
+      for (int k = 0; k < spin; ++k) qo(r, k) = *in++;
+      qr(r) = in[0];
+      qm(r) = in[1];
+      qi(r) = in[2];
+      qfix(r) = static_cast<int>(in[3]);
+    }
+  }
+  copy_to_device(q.x, qx);
+  copy_to_device(q.v, qv);
+  copy_to_device(q.omega, qo);
+  copy_to_device(q.radius, qr);
+  copy_to_device(q.mass, qm);
+  copy_to_device(q.inertia, qi);
+  copy_to_device(q.fixed, qfix);
+  copy_to_device(q.force, qf);
+  copy_to_device(q.moment, qmom);
+  adopt(ids);
+  ++regathers_;
+  communication_seconds_ += MPI_Wtime() - start;
+  return result;
 }
 
 template <int Dim>

@@ -43,23 +43,31 @@ Simulation<Dim>::Simulation(Particles<Dim> particles, WallSet<Dim> walls, const 
     ae_.emplace(config_.ae, config_.crack_capacity);
   }
   neighbors_.build(particles_, contacts_);
-  after_rebuild();
+  after_rebuild(0);
   update_time_step();
   evaluate_forces(0.0);  // forces at t = 0; no shear increment
   energy_.initial = kinetic_energy(particles_) + energy().elastic;
 }
 
 template <int Dim>
-void Simulation<Dim>::after_rebuild() {
+void Simulation<Dim>::after_rebuild(int joints_before) {
   check_state();  // first: a NaN or escaped particle also loses its contacts, which would mislead
+  if (!contact_origin_.empty()) {
+    // The rebuild matched against the renumbered old list: point previous_index at the old rows.
+    auto previous = mirror_on_host(contacts_.previous_index);
+    for (int c = 0; c < contacts_.count; ++c)
+      if (previous(c) >= 0) previous(c) = contact_origin_[previous(c)];
+    copy_to_device(contacts_.previous_index, previous);
+    contact_origin_.clear();
+  }
   remap_contact_history(contacts_);
   if (config_.flat_joints) {
-    const int before = joint_counts().joints;
+    const int before = joints_before;
     if (joints_.is_joint.extent(0) == 0)
       joints_ = allocate_flat_joints<Dim>(contacts_.count, config_.joint_law.element_count(Dim));
     else
       remap_flat_joints(joints_, contacts_.previous_index);
-    const int after = joint_counts().joints;
+    const int after = counted_joints();
     if (after < before)
       throw RuntimeError(std::to_string(before - after) + " flat joint(s) left the neighbour list at step " +
                          std::to_string(step_) + ": particles moved apart faster than the skin allows");
@@ -121,11 +129,23 @@ JointCounts Simulation<Dim>::install_flat_joints(const JointInstallation& how) {
 template <int Dim>
 std::vector<Crack> Simulation<Dim>::drain_cracks() {
   settle_checks();
-  std::vector<Crack> out;
+  std::vector<Crack> out = std::move(pending_cracks_);
+  pending_cracks_.clear();
   if (!config_.flat_joints) return out;
+  take_cracks(out);
+  // Within a step the order of atomic slots is free; sorting makes the record deterministic.
+  std::sort(out.begin(), out.end(), [](const Crack& a, const Crack& b) {
+    return std::tie(a.step, a.first, a.second, a.element) < std::tie(b.step, b.first, b.second, b.element);
+  });
+  if (ae_) ae_->crack_buffer_cleared();
+  return out;
+}
+
+template <int Dim>
+void Simulation<Dim>::take_cracks(std::vector<Crack>& out) {
   int count = 0;
   copy_to_host(count, cracks_.count);
-  if (count == 0) return out;
+  if (count == 0) return;
   if (count > cracks_.capacity)
     throw RuntimeError(std::to_string(count) + " cracks between two drains exceed the crack buffer (" +
                        std::to_string(cracks_.capacity) + "): sample more often (output.sample_interval)");
@@ -134,7 +154,6 @@ std::vector<Crack> Simulation<Dim>::drain_cracks() {
   auto type = mirror_on_host(cracks_.type);
   auto position = mirror_on_host(cracks_.position);
   auto where = mirror_on_host(cracks_.where);
-  out.reserve(count);
   Kokkos::View<int*>::HostMirror id;
   Kokkos::View<unsigned char*>::HostMirror ghost;
   if (halo_) {
@@ -158,13 +177,93 @@ std::vector<Crack> Simulation<Dim>::drain_cracks() {
     }
     out.push_back(c);
   }
-  // Within a step the order of atomic slots is free; sorting makes the record deterministic.
-  std::sort(out.begin(), out.end(), [](const Crack& a, const Crack& b) {
-    return std::tie(a.step, a.first, a.second, a.element) < std::tie(b.step, b.first, b.second, b.element);
-  });
   Kokkos::deep_copy(cracks_.count, 0);
-  if (ae_) ae_->crack_buffer_cleared();
-  return out;
+}
+
+template <int Dim>
+int Simulation<Dim>::counted_joints() const {
+  if (!halo_) return joint_counts().joints;
+  if (!config_.flat_joints || joints_.is_joint.extent(0) == 0) return 0;
+  auto is_joint = joints_.is_joint;
+  auto first = contacts_.first;
+  auto ghost = halo_->ghosts();
+  int joints = 0;
+  reduce_to_host("owned_joints", static_cast<int>(is_joint.extent(0)), KOKKOS_LAMBDA(int c, int& j) {
+    if (is_joint(c) && !ghost(first(c))) ++j;
+  }, joints);
+  return joints;
+}
+
+template <int Dim>
+void Simulation<Dim>::adopt_particles(typename HaloHook<Dim>::Regathered regathered) {
+  const std::vector<int>& from_old = regathered.from_old;
+  const int n = regathered.particles.count, old_n = particles_.count;
+  std::vector<int> to_new(old_n, -1);
+  for (int r = 0; r < n; ++r)
+    if (from_old[r] >= 0) to_new[from_old[r]] = r;
+
+  // The old contact list in the new numbering (its pairs with a particle that left dropped):
+  // rows by the new first particle, each still sorted by second, since both numberings ascend
+  // with the global id. The rebuild matches the new list against it.
+  {
+    const auto row_start = mirror_on_host(contacts_.row_start);
+    const auto second = mirror_on_host(contacts_.second);
+    std::vector<int> start(n + 1, 0), seconds;
+    contact_origin_.clear();
+    for (int r = 0; r < n; ++r) {
+      const int i = from_old[r];
+      if (i >= 0)
+        for (int c = row_start(i); c < row_start(i + 1); ++c)
+          if (to_new[second(c)] >= 0) {
+            seconds.push_back(to_new[second(c)]);
+            contact_origin_.push_back(c);
+          }
+      start[r + 1] = static_cast<int>(seconds.size());
+    }
+    Kokkos::View<int*> new_start("row_start", n + 1), new_second("second", seconds.size());
+    auto hs = Kokkos::create_mirror_view(new_start);
+    auto h2 = Kokkos::create_mirror_view(new_second);
+    for (int r = 0; r <= n; ++r) hs(r) = start[r];
+    for (std::size_t c = 0; c < seconds.size(); ++c) h2(c) = seconds[c];
+    copy_to_device(new_start, hs);
+    copy_to_device(new_second, h2);
+    contacts_.row_start = new_start;
+    contacts_.second = new_second;
+  }
+
+  // Per-particle wall state, row by row (arrivals: no wall history).
+  {
+    const auto shear = mirror_on_host(wall_shear_);
+    const auto value = mirror_on_host(wall_partials_.value);
+    const auto active = mirror_on_host(wall_partials_.active);
+    Kokkos::View<double***> new_shear("wall_shear", n, kMaxWalls, Dim);
+    WallPartials partials;
+    partials.value = Kokkos::View<double***>("wall_partial", n, kMaxWalls, WallColumn<Dim>::kCount);
+    partials.active = Kokkos::View<unsigned char**>("wall_partial_active", n, kMaxWalls);
+    auto hs = Kokkos::create_mirror_view(new_shear);
+    auto hv = Kokkos::create_mirror_view(partials.value);
+    auto ha = Kokkos::create_mirror_view(partials.active);
+    Kokkos::deep_copy(hs, 0.0);
+    Kokkos::deep_copy(hv, 0.0);
+    Kokkos::deep_copy(ha, 0);
+    for (int r = 0; r < n; ++r) {
+      const int i = from_old[r];
+      if (i < 0) continue;
+      for (int w = 0; w < kMaxWalls; ++w) {
+        for (int k = 0; k < Dim; ++k) hs(r, w, k) = shear(i, w, k);
+        for (int k = 0; k < WallColumn<Dim>::kCount; ++k) hv(r, w, k) = value(i, w, k);
+        ha(r, w) = active(i, w);
+      }
+    }
+    copy_to_device(new_shear, hs);
+    copy_to_device(partials.value, hv);
+    copy_to_device(partials.active, ha);
+    wall_shear_ = new_shear;
+    wall_partials_ = partials;
+    wall_block_sums_ = Kokkos::View<double***>("wall_block_sums", (n + kWallBlock - 1) / kWallBlock, kMaxWalls,
+                                               WallColumn<Dim>::kCount);
+  }
+  particles_ = regathered.particles;
 }
 
 template <int Dim>
@@ -378,14 +477,18 @@ void Simulation<Dim>::finish_step() {
   const double excursion = halo_ ? halo_->max_over_ranks(report_host_.excursion) : report_host_.excursion;
   const bool rebuilt = neighbors_.needs_build(particles_, excursion);
   if (rebuilt) {
-    if (halo_) halo_->check_ghosts(particles_);
+    const int joints_before = counted_joints();
+    if (halo_) {
+      if (config_.flat_joints) take_cracks(pending_cracks_);  // in the old numbering, before the halo moves on
+      adopt_particles(halo_->choose_ghosts(particles_));
+    }
     try {
       neighbors_.build(particles_, contacts_);
     } catch (const RuntimeError&) {
       check_state();  // names the particle, where the search can only say that one is lost
       throw;
     }
-    after_rebuild();
+    after_rebuild(joints_before);
     update_time_step();
   }
   if (membrane_) {

@@ -247,7 +247,15 @@ class Simulation {
   void refresh_joint_energies() const;
   int wall_slots() const { return walls_.count + (membrane_ ? 1 : 0); }
   void evaluate_forces(double dt);
-  void after_rebuild();
+  // joints_before: the joints counted before the list was rebuilt (counted_joints()).
+  void after_rebuild(int joints_before);
+  // Joints of the list whose first particle this process owns (all of them in one process).
+  int counted_joints() const;
+  // With a halo, at a rebuild: the particles the halo chose take the place of the old ones, and
+  // every per-particle array and the old contact list are renumbered to them (contact_origin_).
+  void adopt_particles(typename HaloHook<Dim>::Regathered regathered);
+  // The crack records on the device, in global ids and owned ones only, onto `out`.
+  void take_cracks(std::vector<Crack>& out);
   // With a halo: the wall sums of the whole model, from every rank's owned particles.
   void sum_walls_over_ranks(int slots);
   bool gravity_on() const {
@@ -272,6 +280,10 @@ class Simulation {
   WallPartials wall_partials_;
   std::shared_ptr<MembraneHook<Dim>> membrane_;  // null unless attach_membrane
   std::shared_ptr<HaloHook<Dim>> halo_;          // null in one process
+  // After adopt_particles: the old contact of each row of the renumbered old list, which the
+  // rebuild's previous_index points into.
+  std::vector<int> contact_origin_;
+  std::vector<Crack> pending_cracks_;  // taken off the device before a renumbering, not yet drained
   StepTallies tallies_;
   // The step report (see StepReport) and where the checks' reductions land before it.
   Kokkos::View<StepReport<Dim>> report_{"step_report"};

@@ -176,8 +176,10 @@ int check(const Scene& scene, long steps, double margin_radii, bool rate, int ra
   std::vector<long> all_cracks(rank == 0 ? crack_offsets.back() + crack_counts.back() : 0);
   MPI_Gatherv(crack_rows.data(), crack_count, MPI_LONG, all_cracks.data(), crack_counts.data(), crack_offsets.data(),
               MPI_LONG, 0, MPI_COMM_WORLD);
-  int ghosts = halo->ghost_count(), most_ghosts = 0;
+  int ghosts = halo->most_ghosts(), most_ghosts = 0;
   MPI_Reduce(&ghosts, &most_ghosts, 1, MPI_INT, MPI_MAX, 0, MPI_COMM_WORLD);
+  long arrived = halo->arrivals(), arrivals = 0;
+  MPI_Reduce(&arrived, &arrivals, 1, MPI_LONG, MPI_SUM, 0, MPI_COMM_WORLD);
 
   int result = 0;
   if (rank == 0) {
@@ -207,8 +209,9 @@ int check(const Scene& scene, long steps, double margin_radii, bool rate, int ra
     const bool same_cracks = a == b;
     // The wall sums are made from every rank's rows as one process makes them: to the bit.
     const bool force_close = std::memcmp(&platen_force, &one_force, sizeof(double)) == 0;
-    std::printf("%dD, %d ranks: %d particles, at most %d ghosts on a rank, %ld steps, %d rebuilds, %zu cracks\n", Dim,
-                ranks, all.count, most_ghosts, steps, rebuilds, b.size());
+    std::printf("%dD, %d ranks: %d particles, at most %d ghosts on a rank, %ld steps, %d rebuilds (ghosts chosen again at "
+                "each: %ld arrivals), %zu cracks\n",
+                Dim, ranks, all.count, most_ghosts, steps, rebuilds, arrivals, b.size());
     std::printf("  x, v, omega of every particle equal to the single process's: %s (%ld of %zu values differ)\n",
                 same_state ? "yes" : "NO", differing, reference.size());
     std::printf("  crack table equal: %s (%zu against %zu)\n", same_cracks ? "yes" : "NO", a.size(), b.size());
@@ -234,7 +237,7 @@ int main(int argc, char** argv) {
     try {
       if (argc < 3) throw InputError("usage: fjdem_mpi_check SCENE STEPS [--set key=value ...]");
       std::vector<std::string> overrides;
-      double margin_radii = 4;  // the ghost margin in mean radii (core/halo_mpi.hpp)
+      double margin_radii = 0;  // extra ghost width in mean radii (core/halo_mpi.hpp)
       bool rate = false;
       for (int k = 3; k < argc; ++k) {
         const std::string option = argv[k];
