@@ -132,20 +132,20 @@ std::vector<Crack> Simulation<Dim>::drain_cracks() {
   std::vector<Crack> out = std::move(pending_cracks_);
   pending_cracks_.clear();
   if (!config_.flat_joints) return out;
-  take_cracks(out);
+  const bool taken = take_cracks(out);
   // Within a step the order of atomic slots is free; sorting makes the record deterministic.
   std::sort(out.begin(), out.end(), [](const Crack& a, const Crack& b) {
     return std::tie(a.step, a.first, a.second, a.element) < std::tie(b.step, b.first, b.second, b.element);
   });
-  if (ae_) ae_->crack_buffer_cleared();
+  if (taken && ae_) ae_->crack_buffer_cleared();
   return out;
 }
 
 template <int Dim>
-void Simulation<Dim>::take_cracks(std::vector<Crack>& out) {
+bool Simulation<Dim>::take_cracks(std::vector<Crack>& out) {
   int count = 0;
   copy_to_host(count, cracks_.count);
-  if (count == 0) return;
+  if (count == 0) return false;
   if (count > cracks_.capacity)
     throw RuntimeError(std::to_string(count) + " cracks between two drains exceed the crack buffer (" +
                        std::to_string(cracks_.capacity) + "): sample more often (output.sample_interval)");
@@ -178,6 +178,7 @@ void Simulation<Dim>::take_cracks(std::vector<Crack>& out) {
     out.push_back(c);
   }
   Kokkos::deep_copy(cracks_.count, 0);
+  return true;
 }
 
 template <int Dim>

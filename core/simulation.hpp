@@ -254,8 +254,9 @@ class Simulation {
   // With a halo, at a rebuild: the particles the halo chose take the place of the old ones, and
   // every per-particle array and the old contact list are renumbered to them (contact_origin_).
   void adopt_particles(typename HaloHook<Dim>::Regathered regathered);
-  // The crack records on the device, in global ids and owned ones only, onto `out`.
-  void take_cracks(std::vector<Crack>& out);
+  // The crack records on the device onto `out` (with a halo: the owned ones, in global ids), and
+  // the buffer emptied; false when it held none.
+  bool take_cracks(std::vector<Crack>& out);
   // With a halo: the wall sums of the whole model, from every rank's owned particles.
   void sum_walls_over_ranks(int slots);
   bool gravity_on() const {

@@ -127,7 +127,7 @@ int check(const Scene& scene, long steps, double margin_radii, bool rate, int ra
   if (config.flat_joints) sim.install_flat_joints(installation(scene, config.range));
   std::vector<Crack> cracks;
   MPI_Barrier(MPI_COMM_WORLD);
-  const double start = MPI_Wtime();
+  const double start = MPI_Wtime(), communication_before = halo->communication_seconds();
   for (long s = 0; s < steps; ++s) {
     sim.step();
     if ((s + 1) % 100 == 0 || s + 1 == steps)
@@ -136,7 +136,7 @@ int check(const Scene& scene, long steps, double margin_radii, bool rate, int ra
   MPI_Barrier(MPI_COMM_WORLD);
   const double seconds = MPI_Wtime() - start;
   if (rate) {
-    double communication = halo->communication_seconds(), most = 0;
+    double communication = halo->communication_seconds() - communication_before, most = 0;
     MPI_Reduce(&communication, &most, 1, MPI_DOUBLE, MPI_MAX, 0, MPI_COMM_WORLD);
     int ghosts = halo->ghost_count(), ghost_sum = 0, ghost_most = 0;
     MPI_Reduce(&ghosts, &ghost_sum, 1, MPI_INT, MPI_SUM, 0, MPI_COMM_WORLD);
