@@ -37,6 +37,12 @@ class HaloHook {
   // Decisions every rank must take alike: exact (a maximum or minimum of exact values).
   virtual double max_over_ranks(double value) = 0;
   virtual double min_over_ranks(double value) = 0;
+  // Sums of every rank's part, in place: exact for counts; for energies equal to the single
+  // process's up to round-off, since the terms are added in another order.
+  virtual void sum_over_ranks(double* values, int count) = 0;
+  virtual void sum_over_ranks(long* values, int count) = 0;
+  // Particles of the whole model.
+  virtual int total_particles() const = 0;
   // The wall sums of the whole model into sums(slot * columns + column), on every rank: the owned
   // particles' partial rows, summed as sum_wall_partials sums them in one process (blocks of
   // kWallBlock global ids, each in id order, then the blocks in order), so to the bit.

@@ -425,6 +425,16 @@ void MpiHalo<Dim>::sum_walls(const WallPartials& partials, int slots, double* su
   communication_seconds_ += MPI_Wtime() - start;
 }
 
+template <int Dim>
+void MpiHalo<Dim>::sum_over_ranks(double* values, int count) {
+  MPI_Allreduce(MPI_IN_PLACE, values, count, MPI_DOUBLE, MPI_SUM, comm_);
+}
+
+template <int Dim>
+void MpiHalo<Dim>::sum_over_ranks(long* values, int count) {
+  MPI_Allreduce(MPI_IN_PLACE, values, count, MPI_LONG, MPI_SUM, comm_);
+}
+
 template class MpiHalo<2>;
 template class MpiHalo<3>;
 

@@ -42,6 +42,9 @@ class MpiHalo : public HaloHook<Dim> {
   void exchange(Particles<Dim>& p) override;
   typename HaloHook<Dim>::Regathered choose_ghosts(const Particles<Dim>& p) override;
   double max_over_ranks(double value) override;
+  void sum_over_ranks(double* values, int count) override;
+  void sum_over_ranks(long* values, int count) override;
+  int total_particles() const override { return total_; }
   double min_over_ranks(double value) override;
   void sum_walls(const WallPartials& partials, int slots, double* sums) override;
 

@@ -46,7 +46,8 @@ Simulation<Dim>::Simulation(Particles<Dim> particles, WallSet<Dim> walls, const 
   after_rebuild(0);
   update_time_step();
   evaluate_forces(0.0);  // forces at t = 0; no shear increment
-  energy_.initial = kinetic_energy(particles_) + energy().elastic;
+  const EnergyBalance e = energy();  // with a halo: the whole model's
+  energy_.initial = e.kinetic + e.elastic;
 }
 
 template <int Dim>
@@ -311,10 +312,10 @@ template <int Dim>
 void Simulation<Dim>::evaluate_forces(double dt) {
   if (config_.flat_joints) {
     compute_contacts_with_joints(particles_, contacts_, joints_, cracks_, config_.joint_law, config_.law, dt,
-                                 step_ + (dt > 0.0 ? 1 : 0), time_ + dt, tallies_.joint_lost);
+                                 step_ + (dt > 0.0 ? 1 : 0), time_ + dt, tallies_.joint_lost, ghosts());
     joint_energies_current_ = false;
   } else {
-    compute_linear_contacts(particles_, contacts_, config_.law, dt, tallies_.linear_lost);
+    compute_linear_contacts(particles_, contacts_, config_.law, dt, tallies_.linear_lost, ghosts());
   }
   Vec<Dim> gravity;
   for (int k = 0; k < Dim; ++k) gravity[k] = config_.gravity[k];
@@ -448,14 +449,17 @@ template <int Dim>
 void Simulation<Dim>::begin_step() {
   const double dt = step_dt_ = dt_;
   in_step_ = true;
-  half_kick(particles_, dt, config_.local_damping, true, tallies_.kick_work[0]);
+  half_kick(particles_, dt, config_.local_damping, true, tallies_.kick_work[0], ghosts());
   if (halo_) halo_->exchange(particles_);
   const bool gravity = gravity_on();
   if (gravity) {
     auto v = particles_.v; auto mass = particles_.mass;
     Vec<Dim> g;
     for (int k = 0; k < Dim; ++k) g[k] = config_.gravity[k];
+    const auto skip = ghosts();
+    const bool skipping = skip.extent(0) > 0;
     Kokkos::parallel_reduce("gravity_power", particles_.count, KOKKOS_LAMBDA(int i, double& s) {
+      if (skipping && skip(i)) return;
       for (int k = 0; k < Dim; ++k) s += mass(i) * g[k] * v(i, k);
     }, sums_.gravity_power);
   }
@@ -502,7 +506,7 @@ void Simulation<Dim>::finish_step() {
     ae_->after_forces(particles_, contacts_, cracks_, cracks_since_ae_, step_ + 1, time_ + dt, dt);
     cracks_since_ae_ = false;
   }
-  half_kick(particles_, dt, config_.local_damping, false, tallies_.kick_work[1]);
+  half_kick(particles_, dt, config_.local_damping, false, tallies_.kick_work[1], ghosts());
   tally_step(dt);
   ++step_;
   time_ += dt;

@@ -246,6 +246,10 @@ class Simulation {
   // The joints' elastic energies into contacts_.elastic_energy, if the forces changed since.
   void refresh_joint_energies() const;
   int wall_slots() const { return walls_.count + (membrane_ ? 1 : 0); }
+  // A rank's ghosts (core/halo_hook.hpp), left out of its sums; empty in one process.
+  Kokkos::View<unsigned char*> ghosts() const {
+    return halo_ ? halo_->ghosts() : Kokkos::View<unsigned char*>();
+  }
   void evaluate_forces(double dt);
   // joints_before: the joints counted before the list was rebuilt (counted_joints()).
   void after_rebuild(int joints_before);

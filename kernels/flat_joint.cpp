@@ -38,7 +38,9 @@ constexpr int kJointBatch = 32;
 template <int Dim>
 void compute_contacts_with_joints(const Particles<Dim>& p, const ContactStore<Dim>& s, const FlatJointStore<Dim>& joints,
                                   const CrackBuffer<Dim>& cracks, const FlatJointLaw& fj, const ContactLaw& law,
-                                  double dt, long step, double time, const Kokkos::View<DissipationSums>& total) {
+                                  double dt, long step, double time, const Kokkos::View<DissipationSums>& total,
+                                  const Kokkos::View<unsigned char*>& skip) {
+  const bool skipping = skip.extent(0) > 0;
   auto x = p.x; auto v = p.v; auto omega = p.omega; auto radius = p.radius; auto mass = p.mass;
   auto first = s.first; auto second = s.second; auto shear = s.shear_force;
   auto force = s.force_on_second; auto m_first = s.moment_on_first; auto m_second = s.moment_on_second;
@@ -121,7 +123,8 @@ void compute_contacts_with_joints(const Particles<Dim>& p, const ContactStore<Di
       const ElementAccess<Dim> elem(joints, cracks, j.c, j.a, j.b, step, time);
       finish_joint(j.c, joint_elements<Dim>(fj, table, j.m, j.xa, j.xb, j.g, j.t1, elem));
     }
-    for (int c = begin; c < end; ++c) lost += contact_lost[c - begin];
+    for (int c = begin; c < end; ++c)
+      if (!(skipping && skip(first(c)))) lost += contact_lost[c - begin];
   }, Kokkos::Sum<DissipationSums, Kokkos::DefaultExecutionSpace::memory_space>(total));
 }
 
@@ -148,9 +151,11 @@ template FlatJointStore<2> allocate_flat_joints<2>(int contacts, int elements);
 template FlatJointStore<3> allocate_flat_joints<3>(int contacts, int elements);
 template void compute_contacts_with_joints<2>(const Particles<2>&, const ContactStore<2>&, const FlatJointStore<2>&,
                                               const CrackBuffer<2>&, const FlatJointLaw&, const ContactLaw&, double,
-                                              long, double, const Kokkos::View<DissipationSums>&);
+                                              long, double, const Kokkos::View<DissipationSums>&,
+                                              const Kokkos::View<unsigned char*>&);
 template void compute_contacts_with_joints<3>(const Particles<3>&, const ContactStore<3>&, const FlatJointStore<3>&,
                                               const CrackBuffer<3>&, const FlatJointLaw&, const ContactLaw&, double,
-                                              long, double, const Kokkos::View<DissipationSums>&);
+                                              long, double, const Kokkos::View<DissipationSums>&,
+                                              const Kokkos::View<unsigned char*>&);
 
 }  // namespace fjdem

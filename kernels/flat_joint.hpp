@@ -527,17 +527,22 @@ extern template void store_joint_energies<3>(const Particles<3>&, const ContactS
 
 // Forces of every listed pair: flat joints where installed, the linear law elsewhere. The
 // dissipation and crack count of this evaluation go to `lost` on the device: no read-back.
+// skip, when given: particles whose pairs (as first particle) are left out of `lost` (a rank's
+// ghosts, core/halo_hook.hpp: each pair is then counted once over the ranks).
 template <int Dim>
 void compute_contacts_with_joints(const Particles<Dim>& p, const ContactStore<Dim>& s, const FlatJointStore<Dim>& joints,
                                   const CrackBuffer<Dim>& cracks, const FlatJointLaw& fj, const ContactLaw& law,
-                                  double dt, long step, double time, const Kokkos::View<DissipationSums>& lost);
+                                  double dt, long step, double time, const Kokkos::View<DissipationSums>& lost,
+                                  const Kokkos::View<unsigned char*>& skip = Kokkos::View<unsigned char*>());
 extern template void compute_contacts_with_joints<2>(const Particles<2>&, const ContactStore<2>&,
                                                      const FlatJointStore<2>&, const CrackBuffer<2>&,
                                                      const FlatJointLaw&, const ContactLaw&, double, long, double,
-                                                     const Kokkos::View<DissipationSums>&);
+                                                     const Kokkos::View<DissipationSums>&,
+                                                     const Kokkos::View<unsigned char*>&);
 extern template void compute_contacts_with_joints<3>(const Particles<3>&, const ContactStore<3>&,
                                                      const FlatJointStore<3>&, const CrackBuffer<3>&,
                                                      const FlatJointLaw&, const ContactLaw&, double, long, double,
-                                                     const Kokkos::View<DissipationSums>&);
+                                                     const Kokkos::View<DissipationSums>&,
+                                                     const Kokkos::View<unsigned char*>&);
 
 }  // namespace fjdem

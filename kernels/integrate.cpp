@@ -28,7 +28,9 @@ void gather_contact_forces(const Particles<Dim>& p, const ContactStore<Dim>& s, 
 }
 
 template <int Dim>
-void half_kick(const Particles<Dim>& p, double dt, double alpha, bool drift, const Kokkos::View<double>& damping_work) {
+void half_kick(const Particles<Dim>& p, double dt, double alpha, bool drift, const Kokkos::View<double>& damping_work,
+               const Kokkos::View<unsigned char*>& skip) {
+  const bool skipping = skip.extent(0) > 0;
   auto x = p.x; auto v = p.v; auto omega = p.omega;
   auto force = p.force; auto moment = p.moment; auto mass = p.mass; auto inertia = p.inertia;
   auto fixed = p.fixed;
@@ -47,7 +49,7 @@ void half_kick(const Particles<Dim>& p, double dt, double alpha, bool drift, con
       if (drift) x(i, k) += dt * v(i, k);
     }
     if (fixed(i) & kFixSpin) {
-      total += work;
+      if (!(skipping && skip(i))) total += work;
       return;
     }
     for (int k = 0; k < kSpinDim<Dim>; ++k) {
@@ -56,7 +58,7 @@ void half_kick(const Particles<Dim>& p, double dt, double alpha, bool drift, con
       omega(i, k) += h * (moment(i, k) + md) / inertia(i);
       work += md * 0.5 * (w_old + omega(i, k)) * h;
     }
-    total += work;
+    if (!(skipping && skip(i))) total += work;
   }, damping_work);
 }
 
@@ -67,8 +69,12 @@ struct KineticEnergy {
   typename Particles<Dim>::Vectors v;
   typename Particles<Dim>::Spins omega;
   Kokkos::View<double*> mass, inertia;
-  explicit KineticEnergy(const Particles<Dim>& p) : v(p.v), omega(p.omega), mass(p.mass), inertia(p.inertia) {}
+  Kokkos::View<unsigned char*> skip;
+  bool skipping;
+  KineticEnergy(const Particles<Dim>& p, const Kokkos::View<unsigned char*>& s)
+      : v(p.v), omega(p.omega), mass(p.mass), inertia(p.inertia), skip(s), skipping(s.extent(0) > 0) {}
   KOKKOS_INLINE_FUNCTION void operator()(int i, double& e) const {
+    if (skipping && skip(i)) return;
     double v2 = 0.0, w2 = 0.0;
     for (int k = 0; k < Dim; ++k) v2 += v(i, k) * v(i, k);
     for (int k = 0; k < kSpinDim<Dim>; ++k) w2 += omega(i, k) * omega(i, k);
@@ -80,23 +86,25 @@ struct KineticEnergy {
 
 template <int Dim>
 void kinetic_energy(const Particles<Dim>& p, const Kokkos::View<double>& sum) {
-  Kokkos::parallel_reduce("kinetic_energy", p.count, KineticEnergy<Dim>(p), sum);
+  Kokkos::parallel_reduce("kinetic_energy", p.count, KineticEnergy<Dim>(p, {}), sum);
 }
 
 template <int Dim>
-double kinetic_energy(const Particles<Dim>& p) {
+double kinetic_energy(const Particles<Dim>& p, const Kokkos::View<unsigned char*>& skip) {
   double e = 0.0;
-  reduce_to_host("kinetic_energy", p.count, KineticEnergy<Dim>(p), e);
+  reduce_to_host("kinetic_energy", p.count, KineticEnergy<Dim>(p, skip), e);
   return e;
 }
 
 template void gather_contact_forces<2>(const Particles<2>&, const ContactStore<2>&, const Vec<2>&);
 template void gather_contact_forces<3>(const Particles<3>&, const ContactStore<3>&, const Vec<3>&);
-template void half_kick<2>(const Particles<2>&, double, double, bool, const Kokkos::View<double>&);
-template void half_kick<3>(const Particles<3>&, double, double, bool, const Kokkos::View<double>&);
+template void half_kick<2>(const Particles<2>&, double, double, bool, const Kokkos::View<double>&,
+                           const Kokkos::View<unsigned char*>&);
+template void half_kick<3>(const Particles<3>&, double, double, bool, const Kokkos::View<double>&,
+                           const Kokkos::View<unsigned char*>&);
 template void kinetic_energy<2>(const Particles<2>&, const Kokkos::View<double>&);
 template void kinetic_energy<3>(const Particles<3>&, const Kokkos::View<double>&);
-template double kinetic_energy<2>(const Particles<2>&);
-template double kinetic_energy<3>(const Particles<3>&);
+template double kinetic_energy<2>(const Particles<2>&, const Kokkos::View<unsigned char*>&);
+template double kinetic_energy<3>(const Particles<3>&, const Kokkos::View<unsigned char*>&);
 
 }  // namespace fjdem

@@ -23,9 +23,13 @@ KOKKOS_INLINE_FUNCTION double local_damping(double f, double v, double alpha) {
 // v += dt/2 (F + Fd)/m, omega likewise; if drift, then x += dt v. The work of the damping forces
 // (<= 0), for the energy balance, goes to `damping_work` on the device: no read-back.
 template <int Dim>
-void half_kick(const Particles<Dim>& p, double dt, double alpha, bool drift, const Kokkos::View<double>& damping_work);
-extern template void half_kick<2>(const Particles<2>&, double, double, bool, const Kokkos::View<double>&);
-extern template void half_kick<3>(const Particles<3>&, double, double, bool, const Kokkos::View<double>&);
+// skip, when given: particles left out of damping_work (a rank's ghosts, core/halo_hook.hpp).
+void half_kick(const Particles<Dim>& p, double dt, double alpha, bool drift, const Kokkos::View<double>& damping_work,
+               const Kokkos::View<unsigned char*>& skip = Kokkos::View<unsigned char*>());
+extern template void half_kick<2>(const Particles<2>&, double, double, bool, const Kokkos::View<double>&,
+                                  const Kokkos::View<unsigned char*>&);
+extern template void half_kick<3>(const Particles<3>&, double, double, bool, const Kokkos::View<double>&,
+                                  const Kokkos::View<unsigned char*>&);
 
 // Translational plus rotational kinetic energy, J: into `sum` on the device, or read back.
 template <int Dim>
@@ -33,8 +37,9 @@ void kinetic_energy(const Particles<Dim>& p, const Kokkos::View<double>& sum);
 extern template void kinetic_energy<2>(const Particles<2>&, const Kokkos::View<double>&);
 extern template void kinetic_energy<3>(const Particles<3>&, const Kokkos::View<double>&);
 template <int Dim>
-double kinetic_energy(const Particles<Dim>& p);
-extern template double kinetic_energy<2>(const Particles<2>&);
-extern template double kinetic_energy<3>(const Particles<3>&);
+// skip, when given: particles left out (a rank's ghosts, core/halo_hook.hpp).
+double kinetic_energy(const Particles<Dim>& p, const Kokkos::View<unsigned char*>& skip = Kokkos::View<unsigned char*>());
+extern template double kinetic_energy<2>(const Particles<2>&, const Kokkos::View<unsigned char*>&);
+extern template double kinetic_energy<3>(const Particles<3>&, const Kokkos::View<unsigned char*>&);
 
 }  // namespace fjdem

@@ -5,7 +5,8 @@ namespace fjdem {
 
 template <int Dim>
 void compute_linear_contacts(const Particles<Dim>& p, const ContactStore<Dim>& s, const ContactLaw& law, double dt,
-                             const Kokkos::View<double>& dissipated) {
+                             const Kokkos::View<double>& dissipated, const Kokkos::View<unsigned char*>& skip) {
+  const bool skipping = skip.extent(0) > 0;
   auto x = p.x; auto v = p.v; auto omega = p.omega; auto radius = p.radius; auto mass = p.mass;
   auto first = s.first; auto second = s.second; auto shear = s.shear_force;
   auto force = s.force_on_second; auto m_first = s.moment_on_first; auto m_second = s.moment_on_second;
@@ -23,13 +24,13 @@ void compute_linear_contacts(const Particles<Dim>& p, const ContactStore<Dim>& s
     store<kSpinDim<Dim>>(m_second, c, f.moment_on_b);
     energy(c) = f.contact.elastic_energy;
     touching(c) = f.contact.touching ? 1 : 0;
-    lost += f.contact.dissipated;
+    if (!(skipping && skip(a))) lost += f.contact.dissipated;
   }, dissipated);
 }
 
 template void compute_linear_contacts<2>(const Particles<2>&, const ContactStore<2>&, const ContactLaw&, double,
-                                         const Kokkos::View<double>&);
+                                         const Kokkos::View<double>&, const Kokkos::View<unsigned char*>&);
 template void compute_linear_contacts<3>(const Particles<3>&, const ContactStore<3>&, const ContactLaw&, double,
-                                         const Kokkos::View<double>&);
+                                         const Kokkos::View<double>&, const Kokkos::View<unsigned char*>&);
 
 }  // namespace fjdem

@@ -144,12 +144,14 @@ KOKKOS_INLINE_FUNCTION PairForce<Dim> linear_pair_force(const PairGeometry<Dim>&
 }
 
 // Forces of every listed pair; the dissipation of this evaluation goes to `lost` on the device.
+// skip, when given: particles whose pairs (as first particle) are left out of `lost` (a rank's ghosts).
 template <int Dim>
 void compute_linear_contacts(const Particles<Dim>& p, const ContactStore<Dim>& s, const ContactLaw& law, double dt,
-                             const Kokkos::View<double>& lost);
+                             const Kokkos::View<double>& lost,
+                             const Kokkos::View<unsigned char*>& skip = Kokkos::View<unsigned char*>());
 extern template void compute_linear_contacts<2>(const Particles<2>&, const ContactStore<2>&, const ContactLaw&, double,
-                                                const Kokkos::View<double>&);
+                                                const Kokkos::View<double>&, const Kokkos::View<unsigned char*>&);
 extern template void compute_linear_contacts<3>(const Particles<3>&, const ContactStore<3>&, const ContactLaw&, double,
-                                                const Kokkos::View<double>&);
+                                                const Kokkos::View<double>&, const Kokkos::View<unsigned char*>&);
 
 }  // namespace fjdem

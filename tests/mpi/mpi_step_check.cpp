@@ -150,6 +150,11 @@ int check(const Scene& scene, long steps, double margin_radii, bool rate, int ra
   }
   const double platen_force = sim.wall_loads()[1].normal_force;
   const int rebuilds = sim.neighbors().rebuilds();
+  // Collective queries: every rank asks.
+  const EnergyBalance energy = sim.energy();
+  const JointCounts joints = sim.joint_counts();
+  const int touching = sim.touching_contacts();
+  const double unbalanced = sim.unbalanced_force_ratio();
 
   // Owned rows in ascending id, rank after rank: the global order.
   const std::vector<double> mine = state_rows(sim.particles(), sim.particles().count);
@@ -205,6 +210,24 @@ int check(const Scene& scene, long steps, double margin_radii, bool rate, int ra
     std::sort(b.begin(), b.end());
     const double one_force = one.wall_loads()[1].normal_force;
     const double force_difference = std::fabs(platen_force - one_force) / std::max(1e-300, std::fabs(one_force));
+    // Energies and the unbalanced-force ratio are sums of terms of one sign, added in another
+    // order (rank by rank): each order is within (n - 1) eps of the exact sum, n the terms
+    // added, here at most the steps (cumulative tallies) plus the particles and contacts.
+    const EnergyBalance one_energy = one.energy();
+    const double terms = static_cast<double>(steps) + one.particles().count + one.contacts().count;
+    const double bound = 2.0 * terms * 2.220446049250313e-16;
+    const double ours[] = {energy.kinetic, energy.elastic, energy.damping, energy.slip_and_viscous,
+                           energy.bond_breakage, energy.wall_work, unbalanced};
+    const double theirs[] = {one_energy.kinetic, one_energy.elastic, one_energy.damping, one_energy.slip_and_viscous,
+                             one_energy.bond_breakage, one_energy.wall_work, one.unbalanced_force_ratio()};
+    double worst = 0;
+    for (int k = 0; k < 7; ++k)
+      if (theirs[k] != 0.0) worst = std::max(worst, std::fabs(ours[k] - theirs[k]) / std::fabs(theirs[k]));
+    const JointCounts one_joints = one.joint_counts();
+    const bool same_counts = joints.joints == one_joints.joints && joints.bonded_joints == one_joints.bonded_joints &&
+                             joints.bonded_elements == one_joints.bonded_elements &&
+                             touching == one.touching_contacts();
+    const bool energies_close = worst <= bound;
     const bool same_state = differing == 0 && gathered.size() == reference.size();
     const bool same_cracks = a == b;
     // The wall sums are made from every rank's rows as one process makes them: to the bit.
@@ -217,7 +240,11 @@ int check(const Scene& scene, long steps, double margin_radii, bool rate, int ra
     std::printf("  crack table equal: %s (%zu against %zu)\n", same_cracks ? "yes" : "NO", a.size(), b.size());
     std::printf("  top platen force %.17g against %.17g: relative difference %.3g (%s)\n", platen_force, one_force,
                 force_difference, force_close ? "equal" : "NOT EQUAL");
-    result = same_state && same_cracks && force_close && !b.empty() ? 0 : 1;
+    std::printf("  joints %d, bonded joints %d, bonded elements %ld, touching contacts %d: %s\n", joints.joints,
+                joints.bonded_joints, joints.bonded_elements, touching, same_counts ? "equal" : "NOT EQUAL");
+    std::printf("  kinetic, elastic, damping, slip, breakage, wall work, unbalanced ratio: largest relative "
+                "difference %.3g, bound %.3g (%s)\n", worst, bound, energies_close ? "within" : "ABOVE");
+    result = same_state && same_cracks && force_close && same_counts && energies_close && !b.empty() ? 0 : 1;
     if (b.empty()) std::printf("  no crack formed: run more steps\n");
   }
   MPI_Bcast(&result, 1, MPI_INT, 0, MPI_COMM_WORLD);
