@@ -214,6 +214,13 @@ if(FJDEM_BUILD_TESTS)
     fjdem_mpi_case(bonded_3d ${CMAKE_CURRENT_SOURCE_DIR}/scenes/ucs_3d_redbed.toml 4000
                    --set specimen.width=0.02 --set specimen.height=0.04 --set specimen.mean_radius=1.5e-3
                    --set flat_joint.tensile_strength=3e6 --set flat_joint.cohesion=4.5e6)
+    # kill -9 of one rank after the checkpoint, restart from every rank's checkpoint, compare whole.
+    add_test(NAME mpi_kill_one_rank_and_restart_equals_one_process
+             COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/tests/mpi/kill_restart.sh ${MPIEXEC_EXECUTABLE}
+                     $<TARGET_FILE:fjdem_mpi_check> ${CMAKE_CURRENT_SOURCE_DIR}/scenes/tests/small_bonded_2d.toml 7000 3000
+                     --set loading.platen_speed=0.2)
+    set_tests_properties(mpi_kill_one_rank_and_restart_equals_one_process PROPERTIES
+                         ENVIRONMENT "OMP_NUM_THREADS=1;OMPI_ALLOW_RUN_AS_ROOT=1;OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1")
   endif()
 
   # The layers (README, Layout): every include points down, and a wrong-way one is caught.

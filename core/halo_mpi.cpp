@@ -96,28 +96,45 @@ constexpr int kParticleDoubles = 1 + 2 * Dim + kSpinDim<Dim> + 4;
 template <int Dim>
 MpiHalo<Dim>::MpiHalo(MPI_Comm comm, const Particles<Dim>& all, double reach, double margin)
     : comm_(comm), width_(reach + margin) {
-  MPI_Comm_rank(comm_, &rank_);
-  MPI_Comm_size(comm_, &ranks_);
-  const int n = total_ = all.count;
-  starts_.resize(ranks_ + 1);
-  for (int r = 0; r <= ranks_; ++r) starts_[r] = static_cast<int>(static_cast<long>(n) * r / ranks_);
+  partition(all.count);
   const int first = starts_[rank_], end = starts_[rank_ + 1];
-  owned_ = end - first;
   const auto x = mirror_on_host(all.x);
   std::vector<double> owned_x, all_x;
-  for (int i = 0; i < n; ++i)
+  for (int i = 0; i < all.count; ++i)
     for (int k = 0; k < Dim; ++k) {
       all_x.push_back(x(i, k));
       if (i >= first && i < end) owned_x.push_back(x(i, k));
     }
   const std::vector<char> near = within<Dim>(owned_x, all_x, width_);
   std::vector<int> ids;
-  for (int j = 0; j < n; ++j)
+  for (int j = 0; j < all.count; ++j)
     if ((j >= first && j < end) || near[j]) ids.push_back(j);
+  take_rows(all, ids);
+}
 
-  // Every field of those rows.
+template <int Dim>
+MpiHalo<Dim>::MpiHalo(MPI_Comm comm, const Particles<Dim>& all, double reach, double margin,
+                      const std::vector<int>& ids)
+    : comm_(comm), width_(reach + margin) {
+  partition(all.count);
+  take_rows(all, ids);
+}
+
+template <int Dim>
+void MpiHalo<Dim>::partition(int particles) {
+  MPI_Comm_rank(comm_, &rank_);
+  MPI_Comm_size(comm_, &ranks_);
+  total_ = particles;
+  starts_.resize(ranks_ + 1);
+  for (int r = 0; r <= ranks_; ++r) starts_[r] = static_cast<int>(static_cast<long>(particles) * r / ranks_);
+  owned_ = starts_[rank_ + 1] - starts_[rank_];
+}
+
+template <int Dim>
+void MpiHalo<Dim>::take_rows(const Particles<Dim>& all, const std::vector<int>& ids) {
   const int count = static_cast<int>(ids.size());
   local_ = Particles<Dim>(count);
+  const auto x = mirror_on_host(all.x);
   const auto v = mirror_on_host(all.v), force = mirror_on_host(all.force);
   const auto omega = mirror_on_host(all.omega), moment = mirror_on_host(all.moment);
   const auto radius = mirror_on_host(all.radius), mass = mirror_on_host(all.mass);

@@ -21,6 +21,11 @@ class MpiHalo : public HaloHook<Dim> {
   // `all`: the whole model, the same on every rank (host or device Views). `reach`: the furthest
   // a listed pair reaches; `margin`: extra ghost width (not needed for correctness).
   MpiHalo(MPI_Comm comm, const Particles<Dim>& all, double reach, double margin = 0.0);
+  // A restart: the local particles a checkpoint recorded (ids()), taken from `all` (whose state
+  // the checkpoint then overwrites).
+  MpiHalo(MPI_Comm comm, const Particles<Dim>& all, double reach, double margin, const std::vector<int>& ids);
+  // Global ids of the local particles, ascending (what a checkpoint records).
+  const std::vector<int>& ids() const { return ids_; }
 
   // This rank's particles at the start, owned and ghosts, in ascending global id: what its
   // Simulation is built on.
@@ -50,6 +55,10 @@ class MpiHalo : public HaloHook<Dim> {
 
  private:
   static constexpr int kStateDoubles = 2 * Dim + kSpinDim<Dim>;  // x, v, omega
+  // The ranges of the ranks.
+  void partition(int particles);
+  // local_ made of the rows `ids` (ascending) of `all`, then adopt(ids).
+  void take_rows(const Particles<Dim>& all, const std::vector<int>& ids);
   // The local ids (ascending) and their views and exchange plan.
   void adopt(const std::vector<int>& ids);
 

@@ -1,11 +1,14 @@
 // The distributed time loop against the single process (issue 21; docs/scaling.md), run as
 //   mpirun -np N fjdem_mpi_check SCENE STEPS [--set key=value ...] [--margin RADII] [--rate]
+//       [--checkpoint-at STEP --checkpoint PREFIX [--stall SECONDS]] [--restart PREFIX]
 // Every rank packs the scene's specimen (packing is deterministic), installs its flat joints and
 // loads it between two platens closing at loading.platen_speed for STEPS steps, each rank on its
 // part of the particles (core/halo_mpi.hpp). Rank 0 then runs the same steps in one process and
 // compares: every particle's position, velocity and spin, the crack table and the platen force
 // must be equal to the bit. Exit code 0 when they are, 1 when not, 2 for bad input.
-// With --rate there is no comparison: the steps are timed (bench/mpi_scaling.sh), and the
+// --checkpoint-at writes one checkpoint per rank (PREFIX.rankR.ckpt.h5) at that step and goes on;
+// --restart goes on from them, so a run killed after its checkpoint can be compared whole
+// (tests/mpi/kill_restart.sh). With --rate there is no comparison: the steps are timed (bench/mpi_scaling.sh), and the
 // specimen may come from a file (specimen.load_from).
 #include <mpi.h>
 
@@ -14,8 +17,12 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <fstream>
+#include <unistd.h>
 #include <memory>
 #include <string>
+#include <thread>
+#include <chrono>
 #include <tuple>
 #include <vector>
 
@@ -23,6 +30,7 @@
 #include "core/halo_mpi.hpp"
 #include "core/simulation.hpp"
 #include "core/transfer.hpp"
+#include "io/checkpoint.hpp"
 #include "io/output.hpp"
 #include "io/scene.hpp"
 #include "lab/laboratory_test.hpp"
@@ -107,8 +115,21 @@ std::vector<double> state_rows(const Particles<Dim>& p, int count) {
 
 using CrackKey = std::tuple<long, int, int, int, int>;  // step, first, second, element, type
 
+struct Options {
+  long steps = 0;
+  double margin_radii = 0;  // extra ghost width in mean radii (core/halo_mpi.hpp)
+  bool rate = false;
+  long checkpoint_at = -1;  // write PREFIX.rankR.ckpt.h5 at this step
+  std::string checkpoint, restart;  // prefixes
+  double stall_seconds = 0;  // sleep after the checkpoint (a kill test's window)
+};
+
+std::string rank_file(const std::string& prefix, int rank) { return prefix + ".rank" + std::to_string(rank) + ".ckpt.h5"; }
+
 template <int Dim>
-int check(const Scene& scene, long steps, double margin_radii, bool rate, int rank, int ranks) {
+int check(const Scene& scene, const Options& options, int rank, int ranks) {
+  const long steps = options.steps;
+  const bool rate = options.rate;
   Progress quiet(false, 1.0);
   const SpecimenData specimen =
       scene.specimen.load_from.empty() ? pack_specimen<Dim>(scene, quiet) : read_specimen(scene.specimen.load_from);
@@ -119,19 +140,67 @@ int check(const Scene& scene, long steps, double margin_radii, bool rate, int ra
   double largest = 0;
   for (int i = 0; i < all.count; ++i) largest = std::max(largest, radius(i));
   const double reach = 2 * largest + config.range + config.skin;
-  const double margin = margin_radii * mean_radius(all);
+  const double margin = options.margin_radii * mean_radius(all);
 
-  // The distributed run.
-  auto halo = std::make_shared<MpiHalo<Dim>>(MPI_COMM_WORLD, all, reach, margin);
-  Simulation<Dim> sim(halo->local_particles(), walls, config, halo);
-  if (config.flat_joints) sim.install_flat_joints(installation(scene, config.range));
+  // The distributed run, from the start or from every rank's checkpoint.
+  std::shared_ptr<MpiHalo<Dim>> halo;
   std::vector<Crack> cracks;
+  std::unique_ptr<CheckpointReader> reader;
+  if (!options.restart.empty()) {
+    reader = std::make_unique<CheckpointReader>(rank_file(options.restart, rank));
+    auto g = reader->group("halo");
+    halo = std::make_shared<MpiHalo<Dim>>(MPI_COMM_WORLD, all, reach, margin, reader->template vector<int>("ids"));
+    const auto rows = reader->template vector<long>("cracks");
+    for (std::size_t k = 0; k + 4 < rows.size(); k += 5) {
+      Crack c{};
+      c.step = rows[k];
+      c.first = static_cast<int>(rows[k + 1]);
+      c.second = static_cast<int>(rows[k + 2]);
+      c.element = static_cast<int>(rows[k + 3]);
+      c.type = static_cast<int>(rows[k + 4]);
+      cracks.push_back(c);
+    }
+  } else {
+    halo = std::make_shared<MpiHalo<Dim>>(MPI_COMM_WORLD, all, reach, margin);
+  }
+  Simulation<Dim> sim(halo->local_particles(), walls, config, halo);
+  if (!options.checkpoint.empty())  // for a test that kills one rank
+    std::ofstream(options.checkpoint + ".rank" + std::to_string(rank) + ".pid") << getpid() << "\n";
+  if (reader) {
+    auto g = reader->group("simulation");
+    sim.load_state(*reader);
+    if (rank == 0) std::printf("restarted from step %ld\n", sim.step_count());
+  } else if (config.flat_joints) {
+    sim.install_flat_joints(installation(scene, config.range));
+  }
   MPI_Barrier(MPI_COMM_WORLD);
   const double start = MPI_Wtime(), communication_before = halo->communication_seconds();
-  for (long s = 0; s < steps; ++s) {
+  for (long s = sim.step_count(); s < steps; ++s) {
     sim.step();
     if ((s + 1) % 100 == 0 || s + 1 == steps)
       for (const Crack& c : sim.drain_cracks()) cracks.push_back(c);
+    if (s + 1 == options.checkpoint_at) {
+      // Each rank its own file: its particles' ids, its cracks so far and its time loop.
+      for (const Crack& c : sim.drain_cracks()) cracks.push_back(c);
+      CheckpointWriter w(rank_file(options.checkpoint, rank));
+      {
+        auto g = w.group("halo");
+        w.vector("ids", halo->ids());
+        std::vector<long> rows;
+        for (const Crack& c : cracks) rows.insert(rows.end(), {c.step, c.first, c.second, c.element, c.type});
+        w.vector("cracks", rows);
+      }
+      {
+        auto g = w.group("simulation");
+        sim.save_state(w);
+      }
+      w.commit();
+      MPI_Barrier(MPI_COMM_WORLD);
+      if (rank == 0) std::printf("checkpoint at step %ld: %s\n", s + 1, rank_file(options.checkpoint, 0).c_str());
+      std::fflush(stdout);
+      if (options.stall_seconds > 0)
+        std::this_thread::sleep_for(std::chrono::duration<double>(options.stall_seconds));
+    }
   }
   MPI_Barrier(MPI_COMM_WORLD);
   const double seconds = MPI_Wtime() - start;
@@ -264,19 +333,26 @@ int main(int argc, char** argv) {
     try {
       if (argc < 3) throw InputError("usage: fjdem_mpi_check SCENE STEPS [--set key=value ...]");
       std::vector<std::string> overrides;
-      double margin_radii = 0;  // extra ghost width in mean radii (core/halo_mpi.hpp)
-      bool rate = false;
+      Options options;
+      options.steps = std::stol(argv[2]);
       for (int k = 3; k < argc; ++k) {
         const std::string option = argv[k];
-        if (option == "--rate") rate = true;
-        else if (option == "--set" && k + 1 < argc) overrides.push_back(argv[++k]);
-        else if (option == "--margin" && k + 1 < argc) margin_radii = std::stod(argv[++k]);
-        else throw InputError("unknown option " + option + "; allowed: --set key=value, --margin RADII, --rate");
+        const bool more = k + 1 < argc;
+        if (option == "--rate") options.rate = true;
+        else if (option == "--set" && more) overrides.push_back(argv[++k]);
+        else if (option == "--margin" && more) options.margin_radii = std::stod(argv[++k]);
+        else if (option == "--checkpoint-at" && more) options.checkpoint_at = std::stol(argv[++k]);
+        else if (option == "--checkpoint" && more) options.checkpoint = argv[++k];
+        else if (option == "--restart" && more) options.restart = argv[++k];
+        else if (option == "--stall" && more) options.stall_seconds = std::stod(argv[++k]);
+        else
+          throw InputError("unknown option " + option + "; allowed: --set key=value, --margin RADII, --rate, "
+                           "--checkpoint-at STEP --checkpoint PREFIX [--stall SECONDS], --restart PREFIX");
       }
+      if ((options.checkpoint_at > 0) != !options.checkpoint.empty())
+        throw InputError("--checkpoint-at and --checkpoint go together");
       const Scene scene = load_scene(argv[1], overrides);
-      const long steps = std::stol(argv[2]);
-      code = scene.dimension == 2 ? check<2>(scene, steps, margin_radii, rate, rank, ranks)
-                                 : check<3>(scene, steps, margin_radii, rate, rank, ranks);
+      code = scene.dimension == 2 ? check<2>(scene, options, rank, ranks) : check<3>(scene, options, rank, ranks);
     } catch (const InputError& e) {
       if (rank == 0) std::fprintf(stderr, "fjdem_mpi_check: error: %s\n", e.what());
       code = 2;
