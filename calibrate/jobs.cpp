@@ -25,7 +25,8 @@ namespace {
 
 constexpr int kRestartFailed = -2;  // Job::exit_code of a restart that is to run from the start
 
-pid_t spawn(const std::string& executable, const Job& job, const std::vector<std::string>& args) {
+// restart: the run goes on from its checkpoint, so its log goes on too (appended, not emptied).
+pid_t spawn(const std::string& executable, const Job& job, const std::vector<std::string>& args, bool restart) {
   std::vector<std::string> words = {executable};
   words.insert(words.end(), args.begin(), args.end());
   std::vector<char*> argv;
@@ -42,7 +43,7 @@ pid_t spawn(const std::string& executable, const Job& job, const std::vector<std
     setpgid(0, 0);
     prctl(PR_SET_PDEATHSIG, SIGTERM);
     if (getppid() != parent) _exit(143);
-    const int fd = open(job.log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    const int fd = open(job.log.c_str(), O_WRONLY | O_CREAT | (restart ? O_APPEND : O_TRUNC), 0644);
     if (fd >= 0) {
       dup2(fd, 1);
       dup2(fd, 2);
@@ -122,7 +123,7 @@ void run_jobs(std::vector<Job>& jobs, const std::string& executable, int paralle
       const bool restart = resume && job.exit_code != kRestartFailed && !job.checkpoint.empty() &&
                            fs::exists(job.checkpoint);
       if (restart) args.insert(args.end(), {"--restart", job.checkpoint});
-      running[spawn(executable, job, args)] = {k, restart};
+      running[spawn(executable, job, args, restart)] = {k, restart};
     }
     if (running.empty()) {
       if (forwarded != 0) break;

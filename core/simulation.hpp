@@ -238,6 +238,9 @@ class Simulation {
   // The energy tallies and wall sums onto the device / the host (public only for nvcc, as above).
   void tally_forces(int slots);
   void tally_step(double dt);
+  // Joints of the list whose first particle this process owns (all of them in one process);
+  // public only for nvcc, as above.
+  int counted_joints() const;
 
  private:
   // Host copies of the device tallies, made when something asks for them.
@@ -253,8 +256,6 @@ class Simulation {
   void evaluate_forces(double dt);
   // joints_before: the joints counted before the list was rebuilt (counted_joints()).
   void after_rebuild(int joints_before);
-  // Joints of the list whose first particle this process owns (all of them in one process).
-  int counted_joints() const;
   // With a halo, at a rebuild: the particles the halo chose take the place of the old ones, and
   // every per-particle array and the old contact list are renumbered to them (contact_origin_).
   void adopt_particles(typename HaloHook<Dim>::Regathered regathered);

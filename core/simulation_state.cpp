@@ -7,6 +7,7 @@
 #include <type_traits>
 #include <utility>
 
+#include "core/errors.hpp"
 #include "core/state_archive.hpp"
 #include "core/transfer.hpp"
 
@@ -64,6 +65,10 @@ void load_loads(StateReader& r, std::vector<WallLoad<Dim>>& loads) {
 
 template <int Dim>
 void Simulation<Dim>::save_state(StateWriter& w) const {
+  // Cracks a regather took off the device live on the host until the next drain; a checkpoint
+  // holds only the device's, so the driver drains first (as it does at every sample).
+  if (!pending_cracks_.empty())
+    throw RuntimeError(std::to_string(pending_cracks_.size()) + " cracks not drained before a checkpoint");
   sync_energy();
   sync_loads();
   refresh_joint_energies();  // the checkpoint holds every contact's energy
