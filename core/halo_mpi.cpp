@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <type_traits>
 
 #include "core/transfer.hpp"
 
@@ -87,9 +88,31 @@ std::vector<char> within(const std::vector<double>& points, const std::vector<do
   return near;
 }
 
-// A particle's whole state in a message: global id, x, v, omega, radius, mass, inertia, fixed.
+std::vector<int> counting(std::size_t n) {
+  std::vector<int> rows(n);
+  for (std::size_t r = 0; r < n; ++r) rows[r] = static_cast<int>(r);
+  return rows;
+}
+
+// Every field of p, one after another, as doubles (exact for the int field too), and back: the
+// whole state of the particles a regather offers. Both ends are the same build, so the same layout.
 template <int Dim>
-constexpr int kParticleDoubles = 1 + 2 * Dim + kSpinDim<Dim> + 4;
+void append_fields(const Particles<Dim>& p, std::vector<double>& out) {
+  Particles<Dim>::visit_fields(p, [&out](const char*, const auto& view) {
+    const auto h = mirror_on_host(view);
+    for (std::size_t k = 0; k < h.span(); ++k) out.push_back(static_cast<double>(h.data()[k]));
+  });
+}
+
+template <int Dim>
+void read_fields(Particles<Dim>& p, const double* in) {
+  Particles<Dim>::visit_fields(p, [&in](const char*, auto& view) {
+    auto h = Kokkos::create_mirror_view(view);
+    using Value = typename std::decay_t<decltype(h)>::value_type;
+    for (std::size_t k = 0; k < h.span(); ++k) h.data()[k] = static_cast<Value>(*in++);
+    copy_to_device(view, h);
+  });
+}
 
 }  // namespace
 
@@ -132,45 +155,8 @@ void MpiHalo<Dim>::partition(int particles) {
 
 template <int Dim>
 void MpiHalo<Dim>::take_rows(const Particles<Dim>& all, const std::vector<int>& ids) {
-  const int count = static_cast<int>(ids.size());
-  local_ = Particles<Dim>(count);
-  const auto x = mirror_on_host(all.x);
-  const auto v = mirror_on_host(all.v), force = mirror_on_host(all.force);
-  const auto omega = mirror_on_host(all.omega), moment = mirror_on_host(all.moment);
-  const auto radius = mirror_on_host(all.radius), mass = mirror_on_host(all.mass);
-  const auto inertia = mirror_on_host(all.inertia);
-  const auto fixed = mirror_on_host(all.fixed);
-  auto lx = Kokkos::create_mirror_view(local_.x), lv = Kokkos::create_mirror_view(local_.v);
-  auto lf = Kokkos::create_mirror_view(local_.force);
-  auto lo = Kokkos::create_mirror_view(local_.omega), lm = Kokkos::create_mirror_view(local_.moment);
-  auto lr = Kokkos::create_mirror_view(local_.radius), lmass = Kokkos::create_mirror_view(local_.mass);
-  auto li = Kokkos::create_mirror_view(local_.inertia);
-  auto lfix = Kokkos::create_mirror_view(local_.fixed);
-  for (int r = 0; r < count; ++r) {
-    const int i = ids[r];
-    for (int k = 0; k < Dim; ++k) {
-      lx(r, k) = x(i, k);
-      lv(r, k) = v(i, k);
-      lf(r, k) = force(i, k);
-    }
-    for (int k = 0; k < kSpinDim<Dim>; ++k) {
-      lo(r, k) = omega(i, k);
-      lm(r, k) = moment(i, k);
-    }
-    lr(r) = radius(i);
-    lmass(r) = mass(i);
-    li(r) = inertia(i);
-    lfix(r) = fixed(i);
-  }
-  copy_to_device(local_.x, lx);
-  copy_to_device(local_.v, lv);
-  copy_to_device(local_.force, lf);
-  copy_to_device(local_.omega, lo);
-  copy_to_device(local_.moment, lm);
-  copy_to_device(local_.radius, lr);
-  copy_to_device(local_.mass, lmass);
-  copy_to_device(local_.inertia, li);
-  copy_to_device(local_.fixed, lfix);
+  local_ = Particles<Dim>(static_cast<int>(ids.size()));
+  copy_particle_rows(all, ids, local_, counting(ids.size()));
   adopt(ids);
 }
 
@@ -253,10 +239,7 @@ void MpiHalo<Dim>::exchange(Particles<Dim>& p) {
 template <int Dim>
 typename HaloHook<Dim>::Regathered MpiHalo<Dim>::choose_ghosts(const Particles<Dim>& p) {
   const double start = MPI_Wtime();
-  constexpr int spin = kSpinDim<Dim>, row = kParticleDoubles<Dim>;
-  const auto x = mirror_on_host(p.x), v = mirror_on_host(p.v), omega = mirror_on_host(p.omega);
-  const auto radius = mirror_on_host(p.radius), mass = mirror_on_host(p.mass), inertia = mirror_on_host(p.inertia);
-  const auto fixed = mirror_on_host(p.fixed);
+  const auto x = mirror_on_host(p.x);
 
   // Every rank's box about its owned particles; each sends a rank the owned particles within the
   // ghost width of that box (a superset of the ghosts it needs), which it then filters.
@@ -274,114 +257,88 @@ typename HaloHook<Dim>::Regathered MpiHalo<Dim>::choose_ghosts(const Particles<D
     }
   std::vector<double> boxes(2 * Dim * ranks_);
   MPI_Allgather(box, 2 * Dim, MPI_DOUBLE, boxes.data(), 2 * Dim, MPI_DOUBLE, comm_);
-  std::vector<std::vector<double>> outgoing(ranks_);
+  // To each rank: how many, their global ids, then their whole state (append_fields).
+  std::vector<double> send;
+  std::vector<int> send_counts(ranks_, 0), receive_counts(ranks_);
   for (int s = 0; s < ranks_; ++s) {
     if (s == rank_) continue;
     const double* b = &boxes[2 * Dim * s];
-    for (int o = 0; o < owned_; ++o) {
-      const int i = owned_rows_[o];
+    std::vector<int> rows;
+    for (int i : owned_rows_) {
       double d2 = 0;
       for (int k = 0; k < Dim; ++k) {
         const double gap = std::max({b[k] - x(i, k), x(i, k) - b[Dim + k], 0.0});
         d2 += gap * gap;
       }
-      if (d2 >= width_ * width_) continue;
-      auto& out = outgoing[s];
-      out.push_back(starts_[rank_] + o);
-      for (int k = 0; k < Dim; ++k) out.push_back(x(i, k));
-      for (int k = 0; k < Dim; ++k) out.push_back(v(i, k));
-      for (int k = 0; k < spin; ++k) out.push_back(omega(i, k));
-      out.insert(out.end(), {radius(i), mass(i), inertia(i), static_cast<double>(fixed(i))});
+      if (d2 < width_ * width_) rows.push_back(i);
     }
-  }
-  std::vector<int> send_counts(ranks_), receive_counts(ranks_);
-  std::vector<double> send;
-  for (int s = 0; s < ranks_; ++s) {
-    send_counts[s] = static_cast<int>(outgoing[s].size());
-    send.insert(send.end(), outgoing[s].begin(), outgoing[s].end());
+    const std::size_t begin = send.size();
+    send.push_back(static_cast<double>(rows.size()));
+    for (int i : rows) send.push_back(ids_[i]);
+    Particles<Dim> offer(static_cast<int>(rows.size()));
+    copy_particle_rows(p, rows, offer, counting(rows.size()));
+    append_fields(offer, send);
+    send_counts[s] = static_cast<int>(send.size() - begin);
   }
   MPI_Alltoall(send_counts.data(), 1, MPI_INT, receive_counts.data(), 1, MPI_INT, comm_);
   const std::vector<int> send_offsets = offsets_of(send_counts), receive_offsets = offsets_of(receive_counts);
   std::vector<double> received(receive_offsets.back() + receive_counts.back());
   MPI_Alltoallv(send.data(), send_counts.data(), send_offsets.data(), MPI_DOUBLE, received.data(),
                 receive_counts.data(), receive_offsets.data(), MPI_DOUBLE, comm_);
-  const std::size_t offered = received.size() / row;
+
+  // The offers, rank after rank, each in ascending id: ascending overall.
+  std::vector<Particles<Dim>> offers(ranks_);
+  std::vector<int> offer_id, offer_rank, offer_row;
   std::vector<double> offered_x;
-  for (std::size_t c = 0; c < offered; ++c)
-    for (int k = 0; k < Dim; ++k) offered_x.push_back(received[c * row + 1 + k]);
+  for (int s = 0; s < ranks_; ++s) {
+    if (receive_counts[s] == 0) continue;
+    const double* in = &received[receive_offsets[s]];
+    const int n = static_cast<int>(*in++);
+    for (int c = 0; c < n; ++c) {
+      offer_id.push_back(static_cast<int>(*in++));
+      offer_rank.push_back(s);
+      offer_row.push_back(c);
+    }
+    offers[s] = Particles<Dim>(n);
+    read_fields(offers[s], in);
+    const auto ox = mirror_on_host(offers[s].x);
+    for (int c = 0; c < n; ++c)
+      for (int k = 0; k < Dim; ++k) offered_x.push_back(ox(c, k));
+  }
   const std::vector<char> near = within<Dim>(owned_x, offered_x, width_);
 
-  // The new local set: the owned particles and the near offers, merged by global id (the offers
-  // come rank after rank, each in ascending id: ascending overall).
-  std::vector<int> ids;
-  std::vector<int> source;  // >= 0: old local index of an owned particle; < 0: -(offer + 1)
+  // The new local set: the owned particles and the near offers, merged by global id; each new
+  // row comes from an old local row (owned) or an offer's.
+  std::vector<int> ids, old_rows, old_to;
+  std::vector<std::vector<int>> offer_rows(ranks_), offer_to(ranks_);
   std::size_t c = 0;
   auto take_offers_below = [&](int limit) {
-    for (; c < offered && static_cast<int>(received[c * row]) < limit; ++c)
+    for (; c < offer_id.size() && offer_id[c] < limit; ++c)
       if (near[c]) {
-        ids.push_back(static_cast<int>(received[c * row]));
-        source.push_back(-static_cast<int>(c) - 1);
+        offer_rows[offer_rank[c]].push_back(offer_row[c]);
+        offer_to[offer_rank[c]].push_back(static_cast<int>(ids.size()));
+        ids.push_back(offer_id[c]);
       }
   };
   take_offers_below(starts_[rank_]);
-  for (int o = 0; o < owned_; ++o) {
-    ids.push_back(starts_[rank_] + o);
-    source.push_back(owned_rows_[o]);
+  for (int i : owned_rows_) {
+    old_rows.push_back(i);
+    old_to.push_back(static_cast<int>(ids.size()));
+    ids.push_back(ids_[i]);
   }
   take_offers_below(total_);
 
   typename HaloHook<Dim>::Regathered result;
-  const int count = static_cast<int>(ids.size());
-  result.particles = Particles<Dim>(count);
-  Particles<Dim>& q = result.particles;
-  auto qx = Kokkos::create_mirror_view(q.x), qv = Kokkos::create_mirror_view(q.v);
-  auto qo = Kokkos::create_mirror_view(q.omega), qr = Kokkos::create_mirror_view(q.radius);
-  auto qm = Kokkos::create_mirror_view(q.mass), qi = Kokkos::create_mirror_view(q.inertia);
-  auto qfix = Kokkos::create_mirror_view(q.fixed);
-  auto qf = Kokkos::create_mirror_view(q.force), qmom = Kokkos::create_mirror_view(q.moment);
-  Kokkos::deep_copy(qf, 0.0);
-  Kokkos::deep_copy(qmom, 0.0);
-  const auto force = mirror_on_host(p.force), moment = mirror_on_host(p.moment);
-  result.from_old.resize(count);
-  for (int r = 0; r < count; ++r) {
+  result.particles = Particles<Dim>(static_cast<int>(ids.size()));
+  copy_particle_rows(p, old_rows, result.particles, old_to);
+  for (int s = 0; s < ranks_; ++s)
+    if (!offer_rows[s].empty()) copy_particle_rows(offers[s], offer_rows[s], result.particles, offer_to[s]);
+  result.from_old.resize(ids.size());
+  for (std::size_t r = 0; r < ids.size(); ++r) {
     const auto old = std::lower_bound(ids_.begin(), ids_.end(), ids[r]);
     result.from_old[r] = old != ids_.end() && *old == ids[r] ? static_cast<int>(old - ids_.begin()) : -1;
     arrivals_ += result.from_old[r] < 0;
-    if (source[r] >= 0) {
-      const int i = source[r];
-      for (int k = 0; k < Dim; ++k) {
-        qx(r, k) = x(i, k);
-        qv(r, k) = v(i, k);
-        qf(r, k) = force(i, k);
-      }
-      for (int k = 0; k < spin; ++k) {
-        qo(r, k) = omega(i, k);
-        qmom(r, k) = moment(i, k);
-      }
-      qr(r) = radius(i);
-      qm(r) = mass(i);
-      qi(r) = inertia(i);
-      qfix(r) = fixed(i);
-    } else {
-      const double* in = &received[(-source[r] - 1) * row + 1];
-      for (int k = 0; k < Dim; ++k) qx(r, k) = *in++;
-      for (int k = 0; k < Dim; ++k) qv(r, k) = *in++;
-      for (int k = 0; k < spin; ++k) qo(r, k) = *in++;
-      qr(r) = in[0];
-      qm(r) = in[1];
-      qi(r) = in[2];
-      qfix(r) = static_cast<int>(in[3]);
-    }
   }
-  copy_to_device(q.x, qx);
-  copy_to_device(q.v, qv);
-  copy_to_device(q.omega, qo);
-  copy_to_device(q.radius, qr);
-  copy_to_device(q.mass, qm);
-  copy_to_device(q.inertia, qi);
-  copy_to_device(q.fixed, qfix);
-  copy_to_device(q.force, qf);
-  copy_to_device(q.moment, qmom);
   adopt(ids);
   ++regathers_;
   communication_seconds_ += MPI_Wtime() - start;

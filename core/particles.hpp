@@ -1,6 +1,7 @@
 // Particle data: one Kokkos View per field (structure of arrays). 2D disks have unit thickness.
 #pragma once
 #include <Kokkos_Core.hpp>
+#include <vector>
 
 #include "core/transfer.hpp"
 #include "core/vec.hpp"
@@ -47,17 +48,38 @@ struct Particles {
   // frames pick from it by name. Self is Particles or const Particles; visit(name, view).
   template <class Self, class Visit>
   static void visit_fields(Self& p, Visit&& visit) {
-    visit("x", p.x);
-    visit("v", p.v);
-    visit("force", p.force);
-    visit("omega", p.omega);
-    visit("moment", p.moment);
-    visit("radius", p.radius);
-    visit("mass", p.mass);
-    visit("inertia", p.inertia);
-    visit("fixed", p.fixed);
+    visit_together(visit, p);
+  }
+  // The same field of several Particles at once: visit(name, p.field...).
+  template <class Visit, class... Self>
+  static void visit_together(Visit&& visit, Self&... p) {
+    visit("x", p.x...);
+    visit("v", p.v...);
+    visit("force", p.force...);
+    visit("omega", p.omega...);
+    visit("moment", p.moment...);
+    visit("radius", p.radius...);
+    visit("mass", p.mass...);
+    visit("inertia", p.inertia...);
+    visit("fixed", p.fixed...);
   }
 };
+
+// Rows to_rows[r] of every field of `to` become rows from_rows[r] of `from` (host loop).
+template <int Dim>
+void copy_particle_rows(const Particles<Dim>& from, const std::vector<int>& from_rows, Particles<Dim>& to,
+                        const std::vector<int>& to_rows) {
+  Particles<Dim>::visit_together([&](const char*, const auto& a, auto& b) { copy_rows(a, from_rows, b, to_rows); },
+                                 from, to);
+}
+
+// A copy with Views of its own (a Simulation shares the Views it is given and moves them on).
+template <int Dim>
+Particles<Dim> copy_of(const Particles<Dim>& p) {
+  Particles<Dim> q(p.count);
+  Particles<Dim>::visit_together([](const char*, const auto& a, auto& b) { Kokkos::deep_copy(b, a); }, p, q);
+  return q;
+}
 
 // Fills mass and inertia from radius and density.
 template <int Dim>

@@ -235,32 +235,20 @@ void Simulation<Dim>::adopt_particles(typename HaloHook<Dim>::Regathered regathe
 
   // Per-particle wall state, row by row (arrivals: no wall history).
   {
-    const auto shear = mirror_on_host(wall_shear_);
-    const auto value = mirror_on_host(wall_partials_.value);
-    const auto active = mirror_on_host(wall_partials_.active);
-    Kokkos::View<double***> new_shear("wall_shear", n, kMaxWalls, Dim);
+    std::vector<int> kept, kept_from;
+    for (int r = 0; r < n; ++r)
+      if (from_old[r] >= 0) {
+        kept.push_back(r);
+        kept_from.push_back(from_old[r]);
+      }
+    Kokkos::View<double***> shear("wall_shear", n, kMaxWalls, Dim);
     WallPartials partials;
     partials.value = Kokkos::View<double***>("wall_partial", n, kMaxWalls, WallColumn<Dim>::kCount);
     partials.active = Kokkos::View<unsigned char**>("wall_partial_active", n, kMaxWalls);
-    auto hs = Kokkos::create_mirror_view(new_shear);
-    auto hv = Kokkos::create_mirror_view(partials.value);
-    auto ha = Kokkos::create_mirror_view(partials.active);
-    Kokkos::deep_copy(hs, 0.0);
-    Kokkos::deep_copy(hv, 0.0);
-    Kokkos::deep_copy(ha, 0);
-    for (int r = 0; r < n; ++r) {
-      const int i = from_old[r];
-      if (i < 0) continue;
-      for (int w = 0; w < kMaxWalls; ++w) {
-        for (int k = 0; k < Dim; ++k) hs(r, w, k) = shear(i, w, k);
-        for (int k = 0; k < WallColumn<Dim>::kCount; ++k) hv(r, w, k) = value(i, w, k);
-        ha(r, w) = active(i, w);
-      }
-    }
-    copy_to_device(new_shear, hs);
-    copy_to_device(partials.value, hv);
-    copy_to_device(partials.active, ha);
-    wall_shear_ = new_shear;
+    copy_rows(wall_shear_, kept_from, shear, kept);
+    copy_rows(wall_partials_.value, kept_from, partials.value, kept);
+    copy_rows(wall_partials_.active, kept_from, partials.active, kept);
+    wall_shear_ = shear;
     wall_partials_ = partials;
     wall_block_sums_ = Kokkos::View<double***>("wall_block_sums", (n + kWallBlock - 1) / kWallBlock, kMaxWalls,
                                                WallColumn<Dim>::kCount);

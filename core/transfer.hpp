@@ -4,8 +4,10 @@
 // View) and reductions into device Views are neither: they stay plain Kokkos calls.
 #pragma once
 #include <Kokkos_Core.hpp>
+#include <cstddef>
 #include <string>
 #include <utility>
+#include <vector>
 
 namespace fjdem {
 
@@ -46,6 +48,30 @@ template <class View>
 auto mirror_on_host(const View& view) {
   ++transfer_counts().to_host;
   return Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), view);
+}
+
+// Rows to_rows[r] of `to` become rows from_rows[r] of `from`, on the host; a row is all that lies
+// under the first index (Views of rank 1 to 3; `to` keeps its other rows). The halo's regathers
+// (core/halo_mpi.cpp) and Simulation::adopt_particles move per-particle rows with it.
+template <class View>
+void copy_rows(const View& from, const std::vector<int>& from_rows, const View& to, const std::vector<int>& to_rows) {
+  constexpr int rank = static_cast<int>(View::rank);
+  static_assert(rank >= 1 && rank <= 3, "copy_rows: Views of rank 1 to 3");
+  const auto source = mirror_on_host(from);
+  auto target = mirror_on_host(to);
+  for (std::size_t r = 0; r < to_rows.size(); ++r) {
+    const int i = from_rows[r], j = to_rows[r];
+    if constexpr (rank == 1) {
+      target(j) = source(i);
+    } else {
+      for (std::size_t a = 0; a < source.extent(1); ++a) {
+        if constexpr (rank == 2) target(j, a) = source(i, a);
+        else
+          for (std::size_t b = 0; b < source.extent(2); ++b) target(j, a, b) = source(i, a, b);
+      }
+    }
+  }
+  copy_to_device(to, target);
 }
 
 }  // namespace fjdem

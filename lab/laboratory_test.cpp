@@ -60,20 +60,6 @@ SimulationConfig loading_config(const Scene& scene, double smallest_radius) {
   return config;
 }
 
-namespace {
-
-// The loading stage's bookkeeping; its curve samples are arrays beside these.
-template <class Loading, class Visit>
-void visit_loading(Loading& l, Visit&& visit) {
-  visit("max_steps", l.max_steps);
-  visit("cracks_before", l.cracks_before);
-  visit("start_step", l.start_step);
-  visit("start_time", l.start_time);
-  visit("peak", l.peak);
-  visit("strain_at_peak", l.strain_at_peak);
-  visit("sigma1_at_peak", l.sigma1_at_peak);
-}
-
 JointInstallation joint_installation(const Scene& scene, double installation_gap) {
   const auto& fj = scene.flat_joint;
   JointInstallation how;
@@ -86,9 +72,8 @@ JointInstallation joint_installation(const Scene& scene, double installation_gap
   return how;
 }
 
-// The laboratory configuration with the bounds of the neighbour search about the specimen.
 template <int Dim>
-SimulationConfig config_for(const Scene& scene, const SpecimenData& specimen) {
+SimulationConfig laboratory_config(const Scene& scene, const SpecimenData& specimen) {
   const double smallest = *std::min_element(specimen.radius.begin(), specimen.radius.end());
   SimulationConfig config = loading_config(scene, smallest);
   const double extent[3] = {specimen.width, Dim == 3 ? specimen.depth : specimen.height, specimen.height};
@@ -97,6 +82,23 @@ SimulationConfig config_for(const Scene& scene, const SpecimenData& specimen) {
     config.bounds_hi[k] = 1.5 * extent[k];
   }
   return config;
+}
+
+template SimulationConfig laboratory_config<2>(const Scene&, const SpecimenData&);
+template SimulationConfig laboratory_config<3>(const Scene&, const SpecimenData&);
+
+namespace {
+
+// The loading stage's bookkeeping; its curve samples are arrays beside these.
+template <class Loading, class Visit>
+void visit_loading(Loading& l, Visit&& visit) {
+  visit("max_steps", l.max_steps);
+  visit("cracks_before", l.cracks_before);
+  visit("start_step", l.start_step);
+  visit("start_time", l.start_time);
+  visit("peak", l.peak);
+  visit("strain_at_peak", l.strain_at_peak);
+  visit("sigma1_at_peak", l.sigma1_at_peak);
 }
 
 }  // namespace
@@ -145,7 +147,7 @@ LaboratoryTest<Dim>::LaboratoryTest(const Scene& scene, const SpecimenData& spec
                                                                     specimen.depth, specimen.height,
                                                                     scene.walls.platen_friction,
                                                                     scene.walls.lateral_friction)),
-           config_for<Dim>(scene, specimen)),
+           laboratory_config<Dim>(scene, specimen)),
       recorder_(scene, particles_, sim_, summary) {
   if (scene.loading.mode == "brazilian") {
     disc_diameter_ = specimen.width;

@@ -26,6 +26,11 @@ namespace fjdem {
 // The time loop's configuration for the laboratory stages: contact and joint laws, damping, time
 // step, fault checks, acoustic emission. Joints act up to the installation gap x smallest_radius.
 SimulationConfig loading_config(const Scene& scene, double smallest_radius);
+// loading_config with the bounds of the neighbour search about the specimen.
+template <int Dim>
+SimulationConfig laboratory_config(const Scene& scene, const SpecimenData& specimen);
+// How the scene's flat joints are installed, up to installation_gap.
+JointInstallation joint_installation(const Scene& scene, double installation_gap);
 
 // The bookkeeping of the loading stage, kept across a checkpoint.
 struct LoadingProgress {

@@ -42,34 +42,17 @@ using namespace fjdem;
 
 namespace {
 
-// The laboratory's configuration (lab/laboratory_test.cpp), with the skin given: the default
-// follows the mean radius of the particles a simulation holds, which differs between ranks.
+// The laboratory's configuration with the skin given: the default follows the mean radius of
+// the particles a simulation holds, which differs between ranks.
 template <int Dim>
 SimulationConfig config_for(const Scene& scene, const SpecimenData& specimen, const Particles<Dim>& all) {
-  const double smallest = *std::min_element(specimen.radius.begin(), specimen.radius.end());
-  SimulationConfig config = loading_config(scene, smallest);
-  const double extent[3] = {specimen.width, Dim == 3 ? specimen.depth : specimen.height, specimen.height};
-  for (int k = 0; k < Dim; ++k) {
-    config.bounds_lo[k] = -0.5 * extent[k];
-    config.bounds_hi[k] = 1.5 * extent[k];
-  }
+  SimulationConfig config = laboratory_config<Dim>(scene, specimen);
   config.skin = kDefaultSkinRadii * mean_radius(all);
   // Not reduced over ranks yet (core/simulation.cpp): off in both runs.
   config.acoustic_emission = false;
   config.energy_error_limit = 0.0;
   config.kinetic_energy_factor = 0.0;
   return config;
-}
-
-JointInstallation installation(const Scene& scene, double gap) {
-  JointInstallation how;
-  how.installation_gap = gap;
-  how.bonded_fraction = scene.flat_joint.bonded_fraction;
-  how.initial_gap = scene.flat_joint.gap;
-  how.slit = scene.flat_joint.unbonded == "slit";
-  how.per_element = scene.flat_joint.bonding == "element";
-  how.seed = scene.seed;
-  return how;
 }
 
 // The two platens of the container, closing at `speed` each.
@@ -81,21 +64,6 @@ WallSet<Dim> platens(const Scene& scene, const SpecimenData& specimen) {
   walls.wall[0].velocity[Dim - 1] = scene.loading.platen_speed;
   walls.wall[1].velocity[Dim - 1] = -scene.loading.platen_speed;
   return walls;
-}
-
-template <int Dim>
-Particles<Dim> deep_copy_of(const Particles<Dim>& p) {
-  Particles<Dim> q(p.count);
-  Kokkos::deep_copy(q.x, p.x);
-  Kokkos::deep_copy(q.v, p.v);
-  Kokkos::deep_copy(q.force, p.force);
-  Kokkos::deep_copy(q.omega, p.omega);
-  Kokkos::deep_copy(q.moment, p.moment);
-  Kokkos::deep_copy(q.radius, p.radius);
-  Kokkos::deep_copy(q.mass, p.mass);
-  Kokkos::deep_copy(q.inertia, p.inertia);
-  Kokkos::deep_copy(q.fixed, p.fixed);
-  return q;
 }
 
 // x, v, omega of particles [0, count) in order, as doubles.
@@ -171,7 +139,7 @@ int check(const Scene& scene, const Options& options, int rank, int ranks) {
     sim.load_state(*reader);
     if (rank == 0) std::printf("restarted from step %ld\n", sim.step_count());
   } else if (config.flat_joints) {
-    sim.install_flat_joints(installation(scene, config.range));
+    sim.install_flat_joints(joint_installation(scene, config.range));
   }
   MPI_Barrier(MPI_COMM_WORLD);
   const double start = MPI_Wtime(), communication_before = halo->communication_seconds();
@@ -258,8 +226,8 @@ int check(const Scene& scene, const Options& options, int rank, int ranks) {
   int result = 0;
   if (rank == 0) {
     // The single process: the same particles, walls, configuration and steps.
-    Simulation<Dim> one(deep_copy_of(all), walls, config);
-    if (config.flat_joints) one.install_flat_joints(installation(scene, config.range));
+    Simulation<Dim> one(copy_of(all), walls, config);
+    if (config.flat_joints) one.install_flat_joints(joint_installation(scene, config.range));
     std::vector<Crack> one_cracks;
     for (long s = 0; s < steps; ++s) {
       one.step();

@@ -77,19 +77,6 @@ Packed pack(const Scene& scene) {
   return out;
 }
 
-// A copy with its own Views: a Simulation shares the Views it is given and moves them on.
-Particles<2> copy_of(const Particles<2>& p) {
-  Particles<2> q(p.count);
-  Kokkos::deep_copy(q.x, p.x);
-  Kokkos::deep_copy(q.v, p.v);
-  Kokkos::deep_copy(q.omega, p.omega);
-  Kokkos::deep_copy(q.radius, p.radius);
-  Kokkos::deep_copy(q.mass, p.mass);
-  Kokkos::deep_copy(q.inertia, p.inertia);
-  Kokkos::deep_copy(q.fixed, p.fixed);
-  return q;
-}
-
 WallSet<2> box(const SpecimenData& sp) { return container_walls<2>("rectangle", sp.width, 1.0, sp.height, 0.0, 0.0); }
 
 double wave_speed(const Scene& s) { return std::sqrt(s.material.effective_modulus / s.material.density); }
