@@ -132,6 +132,10 @@ endif()
 
 add_executable(fjdem apps/fjdem.cpp)
 target_link_libraries(fjdem PRIVATE fjdem_calibrate fjdem_lab CLI11::CLI11)
+if(FJDEM_ENABLE_MPI)  # fjdem run under mpirun; outside mpirun it runs as without MPI
+  target_link_libraries(fjdem PRIVATE fjdem_mpi)
+  target_compile_definitions(fjdem PRIVATE FJDEM_WITH_MPI)
+endif()
 
 if(FJDEM_BUILD_BENCH)
   add_executable(fjdem_bench_throughput bench/throughput.cpp)
@@ -221,6 +225,20 @@ if(FJDEM_BUILD_TESTS)
                      --set loading.platen_speed=0.2)
     set_tests_properties(mpi_kill_one_rank_and_restart_equals_one_process PROPERTIES
                          ENVIRONMENT "OMP_NUM_THREADS=1;OMPI_ALLOW_RUN_AS_ROOT=1;OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1")
+    # fjdem run under mpirun: the whole test's output file against the single process's.
+    foreach(ranks 1 2 4)
+      add_test(NAME mpi_run_2d_np${ranks}_output_equals_one_process
+               COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/tests/mpi/run_equals_one_process.sh $<TARGET_FILE:fjdem> ${ranks}
+                       ${CMAKE_CURRENT_SOURCE_DIR}/scenes/tests/small_bonded_2d.toml)
+      add_test(NAME mpi_run_3d_np${ranks}_output_equals_one_process
+               COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/tests/mpi/run_equals_one_process.sh $<TARGET_FILE:fjdem> ${ranks}
+                       ${CMAKE_CURRENT_SOURCE_DIR}/scenes/ucs_3d_redbed.toml --set specimen.width=0.02
+                       --set specimen.height=0.04 --set specimen.mean_radius=1.5e-3 --set flat_joint.tensile_strength=3e6
+                       --set flat_joint.cohesion=4.5e6 --set acoustic_emission.enabled=false --set fabric.enabled=false)
+    endforeach()
+    add_test(NAME mpi_run_refuses_what_it_cannot_do_yet_and_stops_every_rank_on_a_fault
+             COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/tests/mpi/run_refusals.sh $<TARGET_FILE:fjdem>
+                     ${CMAKE_CURRENT_SOURCE_DIR}/scenes)
   endif()
 
   # The layers (README, Layout): every include points down, and a wrong-way one is caught.

@@ -4,8 +4,10 @@
 #include <cctype>
 #include <cstdio>
 #include <cstdlib>
+#include <chrono>
 #include <iostream>
 #include <sstream>
+#include <thread>
 
 #include "lab/ae_report.hpp"
 #include "calibrate/calibration.hpp"
@@ -16,6 +18,11 @@
 #include "lab/packing.hpp"
 #include "lab/scene_check.hpp"
 #include "io/scene.hpp"
+#ifdef FJDEM_WITH_MPI
+#include "core/halo_mpi.hpp"
+#else
+#include "core/halo_hook.hpp"
+#endif
 
 namespace {
 
@@ -65,6 +72,14 @@ std::string command_line_error(CLI::App& app, const CLI::ParseError& e, int argc
 }  // namespace
 
 int main(int argc, char** argv) {
+#ifdef FJDEM_WITH_MPI
+  const fjdem::MpiLaunch launch(argc, argv);  // under mpirun: MPI, and the ranks' halos for fjdem run
+  const int rank = launch.rank(), ranks = launch.ranks();
+#else
+  const int rank = 0;
+  const char* size = std::getenv("OMPI_COMM_WORLD_SIZE");
+  const int ranks = size && fjdem::launched_by_mpirun() ? std::atoi(size) : 1;
+#endif
   CLI::App app{"fjdem: flat-joint discrete element model of rock (Kokkos)"};
   app.set_version_flag("--version", std::string("fjdem ") + FJDEM_VERSION);
   app.require_subcommand(1);
@@ -127,6 +142,16 @@ int main(int argc, char** argv) {
   }
 
   try {
+    if (ranks > 1) {
+#ifndef FJDEM_WITH_MPI
+      throw fjdem::InputError("mpirun started " + std::to_string(ranks) + " processes, but this fjdem was built "
+                              "without MPI: each would run the whole scene; build with -DFJDEM_ENABLE_MPI=ON");
+#endif
+      if (!run->parsed())
+        throw fjdem::InputError("mpirun with " + std::to_string(ranks) + " ranks: only fjdem run runs over several "
+                                "processes");
+      if (!series.empty()) throw fjdem::InputError("--series under mpirun: not yet; allowed: one run");
+    }
     if (ae->parsed()) {
       if (ae->count("--bin") && !(ae_bin > 0))
         throw fjdem::InputError("fjdem ae: --bin " + (std::ostringstream() << ae_bin).str() + ": must be a magnitude bin > 0");
@@ -172,6 +197,10 @@ int main(int argc, char** argv) {
     options.quiet = quiet;
     options.pack_only = pack->parsed();
     options.restart = restart;
+#ifdef FJDEM_WITH_MPI
+    options.halos = launch.halos();
+#endif
+    if (rank != 0) options.quiet = true;  // rank 0 shows the progress and warnings
     if (!restart.empty() && !series.empty()) throw fjdem::InputError("--restart goes on with one run, not a --series");
     if (!series.empty()) {
       const auto eq = series.find('=');
@@ -186,16 +215,27 @@ int main(int argc, char** argv) {
       return 0;
     }
     const auto summary = fjdem::run_scene(scene, options);
-    std::cout << fjdem::format_summary(summary) << std::flush;
+    if (rank == 0) std::cout << fjdem::format_summary(summary) << std::flush;
     return 0;
   } catch (const fjdem::InputError& e) {
-    std::fprintf(stderr, "fjdem: error: %s\n", e.what());
+    // Every rank reads the same scene and options: each meets the same error, rank 0 says it.
+    if (rank == 0) std::fprintf(stderr, "fjdem: error: %s\n", e.what());
     return 2;
   } catch (const fjdem::Interrupted& e) {
-    std::fprintf(stderr, "fjdem: %s\n", e.what());
+    if (rank == 0) std::fprintf(stderr, "fjdem: %s\n", e.what());  // every rank stopped at the same step
     return 128 + e.signal;  // the shell's convention: 130 for SIGINT, 143 for SIGTERM
   } catch (const fjdem::RuntimeError& e) {
-    std::fprintf(stderr, "fjdem: run stopped: %s\n", e.what());
+    if (ranks == 1) {
+      std::fprintf(stderr, "fjdem: run stopped: %s\n", e.what());
+      return 2;
+    }
+#ifdef FJDEM_WITH_MPI
+    // Not every rank need have met it: each says what it met, and the job is stopped. The other
+    // ranks wait a moment, so that rank 0, if it met it too, has closed the output first.
+    std::fprintf(stderr, "fjdem: rank %d: run stopped: %s\n", rank, e.what());
+    if (rank != 0) std::this_thread::sleep_for(std::chrono::seconds(2));
+    launch.abort(2);
+#endif
     return 2;
   }
 }

@@ -6,6 +6,8 @@
 // core/halo_mpi.hpp, built with FJDEM_ENABLE_MPI.
 #pragma once
 #include <Kokkos_Core.hpp>
+#include <cstdlib>
+#include <memory>
 #include <vector>
 
 #include "core/particles.hpp"
@@ -47,6 +49,36 @@ class HaloHook {
   // particles' partial rows, summed as sum_wall_partials sums them in one process (blocks of
   // kWallBlock global ids, each in id order, then the blocks in order), so to the bit.
   virtual void sum_walls(const WallPartials& partials, int slots, double* sums) = 0;
+
+  // This rank's particles at the start (owned and ghosts, ascending global id): what its
+  // Simulation is built on.
+  virtual const Particles<Dim>& local_particles() const = 0;
+  // For the laboratory's output, which rank 0 writes (lab/recorder.cpp):
+  virtual int rank() const = 0;
+  // The local index of each owned particle, ascending. Ranks own ranges of global ids, rank
+  // after rank, so their owned rows put together are every particle in global id order.
+  virtual const std::vector<int>& owned_rows() const = 0;
+  // Every rank's `values` put together rank after rank: on every rank, or on rank 0 only (empty
+  // on the others).
+  virtual std::vector<double> gather(const std::vector<double>& values, bool on_every_rank) = 0;
+};
+
+// Whether mpirun (Open MPI, or a PMI launcher such as srun) started this process.
+inline bool launched_by_mpirun() {
+  for (const char* name : {"OMPI_COMM_WORLD_SIZE", "PMIX_RANK", "PMI_RANK"})
+    if (std::getenv(name)) return true;
+  return false;
+}
+
+// What the laboratory driver asks of the launcher for a run over several processes (fjdem run
+// under mpirun, apps/fjdem.cpp): the ranks, and each rank's halo over the whole model `all`
+// (the same on every rank) with ghosts out to `reach`.
+struct HaloMaker {
+  virtual ~HaloMaker() = default;
+  virtual int rank() const = 0;
+  virtual int ranks() const = 0;
+  virtual std::shared_ptr<HaloHook<2>> make(const Particles<2>& all, double reach) const = 0;
+  virtual std::shared_ptr<HaloHook<3>> make(const Particles<3>& all, double reach) const = 0;
 };
 
 }  // namespace fjdem

@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
+#include <memory>
 #include <type_traits>
 
 #include "core/transfer.hpp"
@@ -88,12 +90,6 @@ std::vector<char> within(const std::vector<double>& points, const std::vector<do
   return near;
 }
 
-std::vector<int> counting(std::size_t n) {
-  std::vector<int> rows(n);
-  for (std::size_t r = 0; r < n; ++r) rows[r] = static_cast<int>(r);
-  return rows;
-}
-
 // Every field of p, one after another, as doubles (exact for the int field too), and back: the
 // whole state of the particles a regather offers. Both ends are the same build, so the same layout.
 template <int Dim>
@@ -156,7 +152,7 @@ void MpiHalo<Dim>::partition(int particles) {
 template <int Dim>
 void MpiHalo<Dim>::take_rows(const Particles<Dim>& all, const std::vector<int>& ids) {
   local_ = Particles<Dim>(static_cast<int>(ids.size()));
-  copy_particle_rows(all, ids, local_, counting(ids.size()));
+  copy_particle_rows(all, ids, local_, first_rows(ids.size()));
   adopt(ids);
 }
 
@@ -276,7 +272,7 @@ typename HaloHook<Dim>::Regathered MpiHalo<Dim>::choose_ghosts(const Particles<D
     send.push_back(static_cast<double>(rows.size()));
     for (int i : rows) send.push_back(ids_[i]);
     Particles<Dim> offer(static_cast<int>(rows.size()));
-    copy_particle_rows(p, rows, offer, counting(rows.size()));
+    copy_particle_rows(p, rows, offer, first_rows(rows.size()));
     append_fields(offer, send);
     send_counts[s] = static_cast<int>(send.size() - begin);
   }
@@ -409,7 +405,53 @@ void MpiHalo<Dim>::sum_over_ranks(long* values, int count) {
   MPI_Allreduce(MPI_IN_PLACE, values, count, MPI_LONG, MPI_SUM, comm_);
 }
 
+template <int Dim>
+std::vector<double> MpiHalo<Dim>::gather(const std::vector<double>& values, bool on_every_rank) {
+  const double start = MPI_Wtime();
+  int count = static_cast<int>(values.size());
+  std::vector<int> counts(ranks_);
+  if (on_every_rank) MPI_Allgather(&count, 1, MPI_INT, counts.data(), 1, MPI_INT, comm_);
+  else MPI_Gather(&count, 1, MPI_INT, counts.data(), 1, MPI_INT, 0, comm_);
+  const std::vector<int> offsets = offsets_of(counts);
+  const bool receives = on_every_rank || rank_ == 0;
+  std::vector<double> all(receives ? offsets.back() + counts.back() : 0);
+  if (on_every_rank)
+    MPI_Allgatherv(values.data(), count, MPI_DOUBLE, all.data(), counts.data(), offsets.data(), MPI_DOUBLE, comm_);
+  else
+    MPI_Gatherv(values.data(), count, MPI_DOUBLE, all.data(), counts.data(), offsets.data(), MPI_DOUBLE, 0, comm_);
+  communication_seconds_ += MPI_Wtime() - start;
+  return all;
+}
+
 template class MpiHalo<2>;
 template class MpiHalo<3>;
+
+MpiLaunch::MpiLaunch(int& argc, char**& argv) {
+  if (!launched_by_mpirun()) return;
+  MPI_Init(&argc, &argv);
+  maker_ = std::make_unique<MpiHaloMaker>();
+}
+
+MpiLaunch::~MpiLaunch() {
+  if (maker_) MPI_Finalize();
+}
+
+void MpiLaunch::abort(int code) const {
+  if (maker_) MPI_Abort(MPI_COMM_WORLD, code);
+  std::exit(code);
+}
+
+MpiHaloMaker::MpiHaloMaker() {
+  MPI_Comm_rank(MPI_COMM_WORLD, &rank_);
+  MPI_Comm_size(MPI_COMM_WORLD, &ranks_);
+}
+
+std::shared_ptr<HaloHook<2>> MpiHaloMaker::make(const Particles<2>& all, double reach) const {
+  return std::make_shared<MpiHalo<2>>(MPI_COMM_WORLD, all, reach);
+}
+
+std::shared_ptr<HaloHook<3>> MpiHaloMaker::make(const Particles<3>& all, double reach) const {
+  return std::make_shared<MpiHalo<3>>(MPI_COMM_WORLD, all, reach);
+}
 
 }  // namespace fjdem

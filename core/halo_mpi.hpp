@@ -29,7 +29,7 @@ class MpiHalo : public HaloHook<Dim> {
 
   // This rank's particles at the start, owned and ghosts, in ascending global id: what its
   // Simulation is built on.
-  const Particles<Dim>& local_particles() const { return local_; }
+  const Particles<Dim>& local_particles() const override { return local_; }
   int owned_count() const { return owned_; }
   int ghost_count() const { return static_cast<int>(ids_.size()) - owned_; }
   // The most ghosts this rank has held, and how many times they were chosen again.
@@ -52,6 +52,9 @@ class MpiHalo : public HaloHook<Dim> {
   int total_particles() const override { return total_; }
   double min_over_ranks(double value) override;
   void sum_walls(const WallPartials& partials, int slots, double* sums) override;
+  int rank() const override { return rank_; }
+  const std::vector<int>& owned_rows() const override { return owned_rows_; }
+  std::vector<double> gather(const std::vector<double>& values, bool on_every_rank) override;
 
  private:
   static constexpr int kStateDoubles = 2 * Dim + kSpinDim<Dim>;  // x, v, omega
@@ -81,5 +84,38 @@ class MpiHalo : public HaloHook<Dim> {
 
 extern template class MpiHalo<2>;
 extern template class MpiHalo<3>;
+
+// The halos of MPI_COMM_WORLD's ranks (MPI initialised by the caller).
+class MpiHaloMaker : public HaloMaker {
+ public:
+  MpiHaloMaker();
+  int rank() const override { return rank_; }
+  int ranks() const override { return ranks_; }
+  std::shared_ptr<HaloHook<2>> make(const Particles<2>& all, double reach) const override;
+  std::shared_ptr<HaloHook<3>> make(const Particles<3>& all, double reach) const override;
+
+ private:
+  int rank_ = 0, ranks_ = 1;
+};
+
+// MPI for a process that mpirun started (apps/fjdem.cpp): initialised when the environment says
+// so (launched_by_mpirun), finalised at the end. Outside mpirun nothing is initialised and the
+// process runs as it would without MPI.
+class MpiLaunch {
+ public:
+  MpiLaunch(int& argc, char**& argv);
+  ~MpiLaunch();
+  MpiLaunch(const MpiLaunch&) = delete;
+  MpiLaunch& operator=(const MpiLaunch&) = delete;
+  // The ranks' halos; null outside mpirun.
+  const HaloMaker* halos() const { return maker_.get(); }
+  int rank() const { return maker_ ? maker_->rank() : 0; }
+  int ranks() const { return maker_ ? maker_->ranks() : 1; }
+  // Every rank stopped with `code` (after an error that not every rank may have met).
+  [[noreturn]] void abort(int code) const;
+
+ private:
+  std::unique_ptr<MpiHaloMaker> maker_;
+};
 
 }  // namespace fjdem

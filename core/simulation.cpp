@@ -21,11 +21,9 @@ Simulation<Dim>::Simulation(Particles<Dim> particles, WallSet<Dim> walls, const 
     : particles_(particles), walls_(walls), config_(config), neighbors_(0.0, 0.0), halo_(std::move(halo)) {
   const int n = particles_.count;
   if (n < 1) throw InputError("a simulation needs at least one particle");
-  // Energies and AE are not reduced over ranks yet: their checks would judge a rank's part alone.
-  if (halo_ && (config_.skin <= 0.0 || config_.acoustic_emission || config_.energy_error_limit > 0.0 ||
-                config_.kinetic_energy_factor > 0.0))
-    throw InputError("a simulation over several processes needs an explicit skin, and no acoustic emission and no "
-                     "energy checks (faults.energy_error_limit, faults.kinetic_energy_factor) yet");
+  // AE events are not merged over ranks yet (their sources would be a rank's cracks alone).
+  if (halo_ && (config_.skin <= 0.0 || config_.acoustic_emission))
+    throw InputError("a simulation over several processes needs an explicit skin, and no acoustic emission yet");
   if (walls_.count > kMaxWalls) throw InputError("at most " + std::to_string(kMaxWalls) + " walls");
   double skin = config_.skin;
   if (skin <= 0.0) skin = kDefaultSkinRadii * mean_radius(particles_);

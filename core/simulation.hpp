@@ -167,8 +167,11 @@ class Simulation {
   // from the state. Queries of energies and loads do it themselves.
   void settle_checks() const;
 
+  // With a halo the rank's particles, owned and ghosts; a rebuild can replace them.
   Particles<Dim>& particles() { return particles_; }
   const Particles<Dim>& particles() const { return particles_; }
+  // The halo of a rank of a model run by several processes; null in one process.
+  HaloHook<Dim>* halo() const { return halo_.get(); }
   // Walls may be moved and given velocities between steps (servo control).
   WallSet<Dim>& walls() { return walls_; }
   const WallSet<Dim>& walls() const { return walls_; }

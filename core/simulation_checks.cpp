@@ -96,7 +96,11 @@ void Simulation<Dim>::launch_checks(bool energy_balance) const {
   }, DeviceMin(sums_.fault));
   // The kinetic-energy bookkeeping begins after step 0.
   const bool kinetic = config_.kinetic_energy_factor > 0.0 && step_ > 0;
-  if (kinetic || energy_balance) kinetic_energy(particles_, sums_.kinetic);
+  // With a halo this rank's part (owned particles, pairs of owned first particles), summed over
+  // the ranks when the report is judged.
+  const auto skip = ghosts();
+  const bool skipping = skip.extent(0) > 0;
+  if (kinetic || energy_balance) kinetic_energy(particles_, sums_.kinetic, skip);
   if (kinetic) {
     Kokkos::parallel_reduce("fastest_particle", particles_.count, KOKKOS_LAMBDA(int p, Fastest::value_type& m) {
       double v2 = 0.0;
@@ -107,8 +111,10 @@ void Simulation<Dim>::launch_checks(bool energy_balance) const {
   if (energy_balance) {
     refresh_joint_energies();
     auto stored = contacts_.elastic_energy;
-    Kokkos::parallel_reduce("elastic_energy", contacts_.count, KOKKOS_LAMBDA(int c, double& s) { s += stored(c); },
-                            sums_.elastic);
+    auto first = contacts_.first;
+    Kokkos::parallel_reduce("elastic_energy", contacts_.count, KOKKOS_LAMBDA(int c, double& s) {
+      if (!(skipping && skip(first(c)))) s += stored(c);
+    }, sums_.elastic);
   }
   // The findings into the report, with the rows of the particles they name as they are now.
   auto report = report_; auto fault = sums_.fault; auto kinetic_sum = sums_.kinetic;
@@ -167,13 +173,34 @@ std::string Simulation<Dim>::fault_steps() const {
 }
 
 template <int Dim>
-void Simulation<Dim>::judge_checks(const StepReport<Dim>& r, bool kinetic, bool energy_balance) const {
-  if (r.fault != Kokkos::reduction_identity<long>::min()) {
+void Simulation<Dim>::judge_checks(const StepReport<Dim>& report, bool kinetic, bool energy_balance) const {
+  StepReport<Dim> r = report;
+  const bool fault = r.fault != Kokkos::reduction_identity<long>::min();
+  if (halo_) {
+    // Every rank stops when one finds a fault (that one names the particle); the energies are
+    // the whole model's.
+    const double faulty = halo_->max_over_ranks(fault ? halo_->rank() : -1);
+    if (!fault && faulty >= 0)
+      throw RuntimeError("rank " + std::to_string(static_cast<int>(faulty)) + " found a particle with a fault " +
+                         fault_steps() + "; the run is unstable: lower time.safety (or time.dt) or loading.platen_speed");
+    if (kinetic || energy_balance) {
+      double part[5] = {r.kinetic, r.elastic, r.energy[StepTallies::kDamping], r.energy[StepTallies::kSlipAndViscous],
+                        r.energy[StepTallies::kBondBreakage]};
+      halo_->sum_over_ranks(part, 5);
+      r.kinetic = part[0];
+      r.elastic = part[1];
+      r.energy[StepTallies::kDamping] = part[2];
+      r.energy[StepTallies::kSlipAndViscous] = part[3];
+      r.energy[StepTallies::kBondBreakage] = part[4];
+    }
+    if (kinetic) r.fastest_speed2 = halo_->max_over_ranks(r.fastest_speed2);
+  }
+  if (fault) {
     const long n = particles_.count;
     const int q = static_cast<int>(r.fault / n), i = static_cast<int>(r.fault % n);
     std::ostringstream msg;
     msg.precision(6);
-    msg << "particle " << i << " " << fault_steps() << ": ";
+    msg << "particle " << (halo_ ? mirror_on_host(halo_->global_ids())(i) : i) << " " << fault_steps() << ": ";
     if (q == kFaultEscaped) {
       msg << "left the specimen's bounding region: x = " << components(&r.fault_state[0], Dim, "m") << ", outside ";
       for (int k = 0; k < Dim; ++k)
@@ -199,9 +226,12 @@ void Simulation<Dim>::judge_checks(const StepReport<Dim>& r, bool kinetic, bool 
       msg.precision(6);
       msg << "kinetic-energy blow-up at step " << step_ << " (t = " << time_ << " s): kinetic energy " << r.kinetic
           << " J is above faults.kinetic_energy_factor = " << config_.kinetic_energy_factor
-          << " times the energy put in (initial + work of walls and gravity, " << put_in << " J); fastest: particle "
-          << r.fastest << " at " << std::sqrt(r.fastest_speed2) << " m/s, x = " << components(r.fastest_x, Dim, "m")
-          << "; the run is unstable: lower time.safety (or time.dt) or loading.platen_speed";
+          << " times the energy put in (initial + work of walls and gravity, " << put_in << " J); fastest: ";
+      if (halo_) msg << std::sqrt(r.fastest_speed2) << " m/s";  // its particle may be another rank's
+      else
+        msg << "particle " << r.fastest << " at " << std::sqrt(r.fastest_speed2) << " m/s, x = "
+            << components(r.fastest_x, Dim, "m");
+      msg << "; the run is unstable: lower time.safety (or time.dt) or loading.platen_speed";
       throw RuntimeError(msg.str());
     }
   }

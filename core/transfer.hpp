@@ -50,6 +50,23 @@ auto mirror_on_host(const View& view) {
   return Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), view);
 }
 
+// A device View holding `values`.
+template <class T>
+Kokkos::View<T*> device_copy(const std::string& label, const std::vector<T>& values) {
+  Kokkos::View<T*> view(label, values.size());
+  auto host = Kokkos::create_mirror_view(view);
+  for (std::size_t k = 0; k < values.size(); ++k) host(k) = values[k];
+  copy_to_device(view, host);
+  return view;
+}
+
+// 0, 1, ..., n - 1: the rows of a View filled from the start.
+inline std::vector<int> first_rows(std::size_t n) {
+  std::vector<int> rows(n);
+  for (std::size_t r = 0; r < n; ++r) rows[r] = static_cast<int>(r);
+  return rows;
+}
+
 // Rows to_rows[r] of `to` become rows from_rows[r] of `from`, on the host; a row is all that lies
 // under the first index (Views of rank 1 to 3; `to` keeps its other rows). The halo's regathers
 // (core/halo_mpi.cpp) and Simulation::adopt_particles move per-particle rows with it.

@@ -85,8 +85,8 @@ struct KineticEnergy {
 }  // namespace
 
 template <int Dim>
-void kinetic_energy(const Particles<Dim>& p, const Kokkos::View<double>& sum) {
-  Kokkos::parallel_reduce("kinetic_energy", p.count, KineticEnergy<Dim>(p, {}), sum);
+void kinetic_energy(const Particles<Dim>& p, const Kokkos::View<double>& sum, const Kokkos::View<unsigned char*>& skip) {
+  Kokkos::parallel_reduce("kinetic_energy", p.count, KineticEnergy<Dim>(p, skip), sum);
 }
 
 template <int Dim>
@@ -102,8 +102,8 @@ template void half_kick<2>(const Particles<2>&, double, double, bool, const Kokk
                            const Kokkos::View<unsigned char*>&);
 template void half_kick<3>(const Particles<3>&, double, double, bool, const Kokkos::View<double>&,
                            const Kokkos::View<unsigned char*>&);
-template void kinetic_energy<2>(const Particles<2>&, const Kokkos::View<double>&);
-template void kinetic_energy<3>(const Particles<3>&, const Kokkos::View<double>&);
+template void kinetic_energy<2>(const Particles<2>&, const Kokkos::View<double>&, const Kokkos::View<unsigned char*>&);
+template void kinetic_energy<3>(const Particles<3>&, const Kokkos::View<double>&, const Kokkos::View<unsigned char*>&);
 template double kinetic_energy<2>(const Particles<2>&, const Kokkos::View<unsigned char*>&);
 template double kinetic_energy<3>(const Particles<3>&, const Kokkos::View<unsigned char*>&);
 

@@ -32,12 +32,13 @@ extern template void half_kick<3>(const Particles<3>&, double, double, bool, con
                                   const Kokkos::View<unsigned char*>&);
 
 // Translational plus rotational kinetic energy, J: into `sum` on the device, or read back.
-template <int Dim>
-void kinetic_energy(const Particles<Dim>& p, const Kokkos::View<double>& sum);
-extern template void kinetic_energy<2>(const Particles<2>&, const Kokkos::View<double>&);
-extern template void kinetic_energy<3>(const Particles<3>&, const Kokkos::View<double>&);
-template <int Dim>
 // skip, when given: particles left out (a rank's ghosts, core/halo_hook.hpp).
+template <int Dim>
+void kinetic_energy(const Particles<Dim>& p, const Kokkos::View<double>& sum,
+                    const Kokkos::View<unsigned char*>& skip = Kokkos::View<unsigned char*>());
+extern template void kinetic_energy<2>(const Particles<2>&, const Kokkos::View<double>&, const Kokkos::View<unsigned char*>&);
+extern template void kinetic_energy<3>(const Particles<3>&, const Kokkos::View<double>&, const Kokkos::View<unsigned char*>&);
+template <int Dim>
 double kinetic_energy(const Particles<Dim>& p, const Kokkos::View<unsigned char*>& skip = Kokkos::View<unsigned char*>());
 extern template double kinetic_energy<2>(const Particles<2>&, const Kokkos::View<unsigned char*>&);
 extern template double kinetic_energy<3>(const Particles<3>&, const Kokkos::View<unsigned char*>&);

@@ -9,9 +9,11 @@
 #include <filesystem>
 #include <map>
 #include <memory>
+#include <optional>
 #include <utility>
 
 #include "core/errors.hpp"
+#include "core/halo_hook.hpp"
 #include "core/particles.hpp"
 #include "io/checkpoint.hpp"
 #include "io/xdmf.hpp"
@@ -29,10 +31,11 @@ namespace fjdem {
 
 namespace {
 
-RunInfo run_info() {
+RunInfo run_info(const HaloMaker* halos) {
   RunInfo info;
   info.version = FJDEM_VERSION;
   info.backend = Kokkos::DefaultExecutionSpace::name();
+  if (halos) info.backend += " x " + std::to_string(halos->ranks()) + " MPI ranks";
   info.threads = Kokkos::DefaultExecutionSpace().concurrency();
   return info;
 }
@@ -157,10 +160,30 @@ void restore_output(const RunOptions& options, const std::string& output) {
                  output.c_str(), copy.c_str());
 }
 
+// What a run over several processes cannot do yet (docs/scaling.md): refused before any step.
+void check_over_ranks(const Scene& scene, const RunOptions& options) {
+  auto refuse = [](const std::string& what, const std::string& allowed) {
+    throw InputError(what + ": not yet in a run over several processes (mpirun; docs/scaling.md); allowed: " + allowed);
+  };
+  if (options.pack_only) refuse("fjdem pack", "fjdem run");
+  if (!options.restart.empty()) refuse("--restart", "a run from the start");
+  if (scene.acoustic_emission.enabled) refuse("acoustic_emission.enabled = true", "false");
+  if (scene.fabric.enabled) refuse("fabric.enabled = true", "false");
+  if (scene.membrane.enabled) refuse("membrane.enabled = true", "false");
+  if (scene.dic.enabled) refuse("dic.enabled = true", "false");
+  if (scene.checkpoint.interval_steps > 0)
+    refuse("checkpoint.interval_steps = " + std::to_string(scene.checkpoint.interval_steps), "0");
+  if (scene.checkpoint.interval_minutes > 0)
+    refuse("checkpoint.interval_minutes = " + std::to_string(scene.checkpoint.interval_minutes), "0");
+}
+
 template <int Dim>
 RunSummary run_dimension(const Scene& scene, const RunOptions& options) {
   const auto wall_start = std::chrono::steady_clock::now();
-  Progress progress(!options.quiet, scene.output.progress_interval);
+  const HaloMaker* halos = options.halos;
+  const bool writes = !halos || halos->rank() == 0;  // rank 0 writes the files
+  if (halos) check_over_ranks(scene, options);
+  Progress progress(!options.quiet && writes, scene.output.progress_interval);
   RunSummary summary;
   summary.dimension = Dim;
   summary.mode = options.pack_only ? "pack" : scene.loading.mode;
@@ -192,19 +215,22 @@ RunSummary run_dimension(const Scene& scene, const RunOptions& options) {
   summary.mean_overlap_ratio = specimen.mean_overlap_ratio;
   summary.floaters_removed = specimen.floaters_removed;
 
-  LaboratoryTest<Dim> test(scene, specimen, progress, summary);
+  LaboratoryTest<Dim> test(scene, specimen, progress, summary, halos);
   test.set_checkpoints(checkpoints);
-  OutputFile out = restart ? OutputFile(summary.output_file, restart_point.sizes)
-                           : OutputFile(summary.output_file, scene, run_info());
-  if (restart && out.created() != restart_point.output_created)
-    throw InputError("--restart \"" + options.restart + "\": the output \"" + summary.output_file +
-                     "\" is not the file the checkpoint was taken with (created " + out.created() + ", not " +
-                     restart_point.output_created + ")");
-  out.write_specimen(specimen);
-  define_laboratory_outputs<Dim>(out, scene, specimen.count());
-  out.start();
-
-  XdmfRecorder xdmf(out, Dim, specimen.count(), frame_fields<Dim>(), scene.flat_joint.enabled);
+  std::optional<OutputFile> out;
+  std::optional<XdmfRecorder> xdmf;
+  if (writes) {
+    if (restart) out.emplace(summary.output_file, restart_point.sizes);
+    else out.emplace(summary.output_file, scene, run_info(halos));
+    if (restart && out->created() != restart_point.output_created)
+      throw InputError("--restart \"" + options.restart + "\": the output \"" + summary.output_file +
+                       "\" is not the file the checkpoint was taken with (created " + out->created() + ", not " +
+                       restart_point.output_created + ")");
+    out->write_specimen(specimen);
+    define_laboratory_outputs<Dim>(*out, scene, specimen.count());
+    out->start();
+    xdmf.emplace(*out, Dim, specimen.count(), frame_fields<Dim>(), scene.flat_joint.enabled);
+  }
   if (restart) {
     try {
       test.load_checkpoint(*restart_point.reader);  // its state is checked as the run's would be
@@ -212,16 +238,18 @@ RunSummary run_dimension(const Scene& scene, const RunOptions& options) {
       throw RuntimeError(std::string(e.what()) + "; the last checkpoint, \"" + options.restart +
                          "\", holds this state, so the run cannot go on from it");
     }
-    xdmf.resume(out);  // the frames written before the checkpoint
+    xdmf->resume(*out);  // the frames written before the checkpoint
     summary.restarted_from_step = restart_point.step;
   }
-  test.run(!options.pack_only && scene.loading.mode != "none", out, xdmf);
+  test.run(!options.pack_only && scene.loading.mode != "none", out ? &*out : nullptr, xdmf ? &*xdmf : nullptr);
   summary.checkpoint_file = checkpoints.path;
   summary.checkpoint_bytes = test.last_checkpoint_bytes();
   summary.checkpoint_seconds = test.last_checkpoint_seconds();
-  xdmf.update(out);
-  out.close();
-  xdmf.write();
+  if (writes) {
+    xdmf->update(*out);
+    out->close();
+    xdmf->write();
+  }
 
   const auto& sim = test.simulation();
   const auto e = sim.energy();

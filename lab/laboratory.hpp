@@ -13,11 +13,16 @@
 
 namespace fjdem {
 
+struct HaloMaker;  // core/halo_hook.hpp
+
 struct RunOptions {
   std::string output;  // overrides output.file when not empty
   bool quiet = false;
   bool pack_only = false;  // stop after packing (fjdem pack)
   std::string restart;     // a checkpoint to go on from (fjdem run --restart, docs/checkpoint.md)
+  // A run over several processes (fjdem run under mpirun; docs/scaling.md): every rank calls
+  // run_scene with the same scene and options; rank 0 writes the output and shows the progress.
+  const HaloMaker* halos = nullptr;
 };
 
 RunSummary run_scene(const Scene& scene, const RunOptions& options);

@@ -136,19 +136,39 @@ void count_quasi_static_warnings(const LoadingProgress& loading, double limit, R
 }
 
 template <int Dim>
+typename LaboratoryTest<Dim>::Start LaboratoryTest<Dim>::start_of(const Scene& scene, const SpecimenData& specimen,
+                                                                  const HaloMaker* halos) {
+  Start start{particles_from_specimen<Dim>(specimen, scene.material.density), laboratory_config<Dim>(scene, specimen),
+              nullptr};
+  if (!halos) return start;
+  // Every rank lists pairs with the whole model's skin (the default follows the particles a
+  // simulation holds) and holds the ghosts within a listed pair's reach.
+  SimulationConfig& config = start.config;
+  config.skin = kDefaultSkinRadii * mean_radius(start.particles);
+  const double largest = *std::max_element(specimen.radius.begin(), specimen.radius.end());
+  start.halo = halos->make(start.particles, 2.0 * largest + config.range + config.skin);
+  start.particles = start.halo->local_particles();
+  return start;
+}
+
+template <int Dim>
 LaboratoryTest<Dim>::LaboratoryTest(const Scene& scene, const SpecimenData& specimen, Progress& progress,
-                                    RunSummary& summary)
+                                    RunSummary& summary, const HaloMaker* halos)
+    : LaboratoryTest(scene, specimen, progress, summary, start_of(scene, specimen, halos)) {}
+
+template <int Dim>
+LaboratoryTest<Dim>::LaboratoryTest(const Scene& scene, const SpecimenData& specimen, Progress& progress,
+                                    RunSummary& summary, const Start& start)
     : scene_(scene), progress_(progress), summary_(summary),
-      particles_(particles_from_specimen<Dim>(specimen, scene.material.density)),
-      sim_(particles_,
+      sim_(start.particles,
            scene.loading.mode == "brazilian"
                ? brazilian_platens<Dim>(specimen.height, scene.walls.platen_friction)
                : lateral_walls_for<Dim>(scene, container_walls<Dim>(scene.specimen.shape, specimen.width,
                                                                     specimen.depth, specimen.height,
                                                                     scene.walls.platen_friction,
                                                                     scene.walls.lateral_friction)),
-           laboratory_config<Dim>(scene, specimen)),
-      recorder_(scene, particles_, sim_, summary) {
+           start.config, start.halo),
+      recorder_(scene, sim_, summary) {
   if (scene.loading.mode == "brazilian") {
     disc_diameter_ = specimen.width;
     disc_thickness_ = brazilian_thickness(specimen);
@@ -164,7 +184,7 @@ LaboratoryTest<Dim>::LaboratoryTest(const Scene& scene, const SpecimenData& spec
 }
 
 template <int Dim>
-void LaboratoryTest<Dim>::run(bool loading, OutputFile& out, XdmfRecorder& xdmf) {
+void LaboratoryTest<Dim>::run(bool loading, OutputFile* out, XdmfRecorder* xdmf) {
   recorder_.attach(out, xdmf);
   try {
     if (stage_ == Stage::kStart) {  // a restart comes in at the stage of its checkpoint
@@ -259,8 +279,14 @@ void LaboratoryTest<Dim>::load_state(StateReader& r) {
 
 template <int Dim>
 void LaboratoryTest<Dim>::between_steps() {
-  const int signal_number = stop_signal();
-  if (signal_number != 0 || recorder_.checkpoint_due()) write_checkpoint();
+  int signal_number = stop_signal();
+  if (HaloHook<Dim>* halo = sim_.halo()) {
+    // Every rank stops at the step where the first of them saw the signal (mpirun passes it to
+    // each); they write no checkpoint yet.
+    signal_number = static_cast<int>(halo->max_over_ranks(signal_number));
+  } else if (signal_number != 0 || recorder_.checkpoint_due()) {
+    write_checkpoint();
+  }
   if (signal_number == 0) return;
   recorder_.stop(signal_number, std::string(stage_ == Stage::kLoading ? "loading" : "confining") +
                                     " stage, its step " + std::to_string(stage_steps_));
@@ -288,8 +314,15 @@ void LaboratoryTest<Dim>::after_step(long stage_step) {
 template <int Dim>
 void LaboratoryTest<Dim>::reference() {
   height0_ = measure().height;
-  x_reference_ = typename Particles<Dim>::Vectors("x_reference", particles_.count);
-  Kokkos::deep_copy(x_reference_, particles_.x);
+  const auto& p = sim_.particles();
+  if (const HaloHook<Dim>* halo = sim_.halo()) {
+    const std::vector<int>& owned = halo->owned_rows();
+    x_reference_ = typename Particles<Dim>::Vectors("x_reference", owned.size());
+    copy_rows(p.x, owned, x_reference_, first_rows(owned.size()));
+    return;
+  }
+  x_reference_ = typename Particles<Dim>::Vectors("x_reference", p.count);
+  Kokkos::deep_copy(x_reference_, p.x);
 }
 
 template <int Dim>
@@ -299,7 +332,7 @@ typename LaboratoryTest<Dim>::Sampled LaboratoryTest<Dim>::sample() {
   const auto m = measure();
   const auto e = sim_.energy();
   axial_strain_ = (height0_ - m.height) / height0_;
-  lateral_strain_ = particle_lateral_strain<Dim>(particles_, x_reference_);
+  lateral_strain_ = particle_lateral_strain<Dim>(sim_.particles(), x_reference_, sim_.halo());
   volumetric_strain_ = axial_strain_ + (Dim - 1) * lateral_strain_;  // small strains
   const double unbalanced = recorder_.sample(m, e, axial_strain_, lateral_strain_, volumetric_strain_);
   if (surface_) surface_->sample(recorder_.out(), sim_, axial_strain_, m, recorder_.loading_stage());
@@ -359,7 +392,7 @@ void LaboratoryTest<Dim>::begin_loading() {
   loading_.start_time = sim_.time();
   summary_.stop_reason = "maximum axial strain reached (loading.max_axial_strain)";
   recorder_.begin_loading();
-  if (surface_) surface_->begin_loading(particles_, sim_, recorder_.out());  // the DIC's reference
+  if (surface_) surface_->begin_loading(sim_.particles(), sim_, recorder_.out());  // the DIC's reference
   stage_ = Stage::kLoading;
   stage_steps_ = 0;
 }
@@ -389,7 +422,7 @@ void LaboratoryTest<Dim>::load() {
       servo_walls(sim_.walls(), sim_.wall_loads(), sigma3(), ld.servo_gain, sim_.dt(), max_wall_speed(), false);
     sim_.finish_step();
     after_step(s);
-    if (surface_) surface_->after_loading_step(s, particles_, sim_, recorder_.out());
+    if (surface_) surface_->after_loading_step(s, sim_.particles(), sim_, recorder_.out());
     if (s % scene_.output.sample_interval != 0) continue;
     const auto [m, unbalanced] = sample();
     const double deviator = m.axial_stress - m.lateral_stress;

@@ -59,14 +59,17 @@ template <int Dim>
 class LaboratoryTest {
  public:
   // Builds the simulation (the time step is checked here) and installs the joints; nothing is
-  // written yet, so a refused scene leaves no output file.
-  LaboratoryTest(const Scene& scene, const SpecimenData& specimen, Progress& progress, RunSummary& summary);
+  // written yet, so a refused scene leaves no output file. With `halos` this process runs its
+  // rank's part of the specimen (docs/scaling.md) and rank 0 writes the output.
+  LaboratoryTest(const Scene& scene, const SpecimenData& specimen, Progress& progress, RunSummary& summary,
+                 const HaloMaker* halos = nullptr);
   LaboratoryTest(const LaboratoryTest&) = delete;  // its recorder refers to its simulation
   LaboratoryTest& operator=(const LaboratoryTest&) = delete;
 
   // The stages from where the test stands (the start, or a checkpoint's stage); `loading` false:
-  // the first and last frame only (fjdem pack, loading.mode = "none").
-  void run(bool loading, OutputFile& out, XdmfRecorder& xdmf);
+  // the first and last frame only (fjdem pack, loading.mode = "none"). With a halo only rank 0
+  // has the files; the others pass null.
+  void run(bool loading, OutputFile* out, XdmfRecorder* xdmf);
 
   // Where checkpoints go; the run checks them between steps.
   void set_checkpoints(const CheckpointSchedule& schedule) { recorder_.set_checkpoints(schedule); }
@@ -82,6 +85,17 @@ class LaboratoryTest {
 
  private:
   enum class Stage : int { kStart = 0, kConfining = 1, kLoading = 2 };
+
+  // What the simulation is built on: the specimen's particles (with a halo the rank's part) and
+  // the configuration.
+  struct Start {
+    Particles<Dim> particles;
+    SimulationConfig config;
+    std::shared_ptr<HaloHook<Dim>> halo;
+  };
+  static Start start_of(const Scene& scene, const SpecimenData& specimen, const HaloMaker* halos);
+  LaboratoryTest(const Scene& scene, const SpecimenData& specimen, Progress& progress, RunSummary& summary,
+                 const Start& start);
 
   // The scalars of the test and of its summary that a checkpoint holds, named once for
   // save_state and load_state (Self const or not; Store the writer or the reader).
@@ -123,12 +137,11 @@ class LaboratoryTest {
   const Scene& scene_;
   Progress& progress_;
   RunSummary& summary_;
-  Particles<Dim> particles_;
   Simulation<Dim> sim_;
   Recorder<Dim> recorder_;
   double height0_ = 0;
   double disc_diameter_ = 0, disc_thickness_ = 0;  // Brazilian test only (lab/brazilian.hpp)
-  typename Particles<Dim>::Vectors x_reference_;  // positions at the start of the stage
+  typename Particles<Dim>::Vectors x_reference_;  // positions at the start of the stage (a rank's owned ones)
   double axial_strain_ = 0, lateral_strain_ = 0, volumetric_strain_ = 0;
   std::optional<LaboratorySurface<Dim>> surface_;  // only when the scene asks for a membrane or DIC
   Stage stage_ = Stage::kStart;

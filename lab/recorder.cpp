@@ -6,6 +6,7 @@
 #include <csignal>
 #include <cstdio>
 #include <filesystem>
+#include <tuple>
 
 #include "analysis/bvalue.hpp"
 #include "core/profiling.hpp"
@@ -23,27 +24,100 @@ const char* signal_name(int signal_number) {
   return signal_number == SIGINT ? "SIGINT" : signal_number == SIGTERM ? "SIGTERM" : "a signal";
 }
 
+// Every rank's cracks, on every rank (their counts steer the platens), in the single process's
+// order: by step, then by pair and element, as its contact list records them.
+template <int Dim>
+std::vector<Crack> gathered_cracks(HaloHook<Dim>& halo, const std::vector<Crack>& mine) {
+  constexpr int kRow = 9;
+  std::vector<double> rows;
+  for (const Crack& c : mine)
+    rows.insert(rows.end(), {static_cast<double>(c.step), c.time, static_cast<double>(c.type), c.position[0],
+                             c.position[1], c.position[2], static_cast<double>(c.first),
+                             static_cast<double>(c.second), static_cast<double>(c.element)});
+  const std::vector<double> all = halo.gather(rows, true);
+  std::vector<Crack> cracks;
+  for (std::size_t r = 0; r + kRow <= all.size(); r += kRow) {
+    const double* v = &all[r];
+    Crack c{};
+    c.step = static_cast<long>(v[0]);
+    c.time = v[1];
+    c.type = static_cast<int>(v[2]);
+    for (int k = 0; k < 3; ++k) c.position[k] = v[3 + k];
+    c.first = static_cast<int>(v[6]);
+    c.second = static_cast<int>(v[7]);
+    c.element = static_cast<int>(v[8]);
+    cracks.push_back(c);
+  }
+  std::sort(cracks.begin(), cracks.end(), [](const Crack& a, const Crack& b) {
+    return std::tie(a.step, a.first, a.second, a.element) < std::tie(b.step, b.first, b.second, b.element);
+  });
+  return cracks;
+}
+
 }  // namespace
 
 template <int Dim>
-Recorder<Dim>::Recorder(const Scene& scene, const Particles<Dim>& particles, Simulation<Dim>& sim,
-                        RunSummary& summary)
-    : scene_(scene), particles_(particles), sim_(sim), summary_(summary) {
+Recorder<Dim>::Recorder(const Scene& scene, Simulation<Dim>& sim, RunSummary& summary)
+    : scene_(scene), sim_(sim), summary_(summary) {
   if (scene.fabric.enabled) fabric_ = std::make_unique<ContactFabric<Dim>>(scene.fabric.rose_bins, kLoadingAxis);
   if (scene.acoustic_emission.enabled)
     ae_.emplace(AeClassification{scene.acoustic_emission.tensile_threshold, scene.acoustic_emission.compressive_threshold});
 }
 
 template <int Dim>
-void Recorder<Dim>::attach(OutputFile& out, XdmfRecorder& xdmf) {
-  out_ = &out;
-  xdmf_ = &xdmf;
+void Recorder<Dim>::attach(OutputFile* out, XdmfRecorder* xdmf) {
+  out_ = out;
+  xdmf_ = xdmf;
 }
 
 template <int Dim>
 void Recorder<Dim>::remember_installed_bonds() {
-  installed_bonds_ = bonded_elements_per_particle<Dim>(sim_.contacts(), sim_.joints(), particles_.count);
+  installed_bonds_ = bonded_elements_per_particle<Dim>(sim_.contacts(), sim_.joints(), sim_.particles().count);
   bonded_joint_keys_ = bonded_joint_keys<Dim>(sim_.contacts(), sim_.joints());
+  const HaloHook<Dim>* halo = sim_.halo();
+  if (!halo) return;
+  // A rebuild renumbers a rank's particles: what lasts is kept by owned row and by global id.
+  const std::vector<int>& owned = halo->owned_rows();
+  Kokkos::View<int*> installed("installed_bonds", owned.size());
+  copy_rows(installed_bonds_, owned, installed, first_rows(owned.size()));
+  installed_bonds_ = installed;
+  const auto id = mirror_on_host(halo->global_ids());
+  const auto keys = mirror_on_host(bonded_joint_keys_);
+  std::vector<std::uint64_t> global(keys.extent(0));  // still sorted: ids ascend with local rows
+  for (std::size_t k = 0; k < global.size(); ++k)
+    global[k] = pair_key(id(static_cast<int>(keys(k) >> 32)), id(static_cast<int>(keys(k) & 0xffffffffu)));
+  bonded_joint_keys_ = device_copy("bonded_joint_keys", global);
+}
+
+template <int Dim>
+Kokkos::View<std::uint64_t*> Recorder<Dim>::bonded_joint_keys_now() const {
+  const HaloHook<Dim>* halo = sim_.halo();
+  if (!halo) return bonded_joint_keys_;
+  const auto id = mirror_on_host(halo->global_ids());
+  const int* ids = id.data();
+  const int n = static_cast<int>(id.extent(0));
+  auto local = [&](std::uint64_t global) {  // -1: not on this rank now
+    const int g = static_cast<int>(global);
+    const int* at = std::lower_bound(ids, ids + n, g);
+    return at != ids + n && *at == g ? static_cast<int>(at - ids) : -1;
+  };
+  const auto keys = mirror_on_host(bonded_joint_keys_);
+  std::vector<std::uint64_t> now;
+  for (std::size_t k = 0; k < keys.extent(0); ++k) {
+    const int a = local(keys(k) >> 32), b = local(keys(k) & 0xffffffffu);
+    if (a >= 0 && b >= 0) now.push_back(pair_key(a, b));
+  }
+  return device_copy("bonded_joint_keys_now", now);
+}
+
+template <int Dim>
+std::vector<double> Recorder<Dim>::whole_model(const std::vector<double>& field) const {
+  HaloHook<Dim>* halo = sim_.halo();
+  if (!halo) return field;
+  const std::size_t width = field.size() / static_cast<std::size_t>(sim_.particles().count);
+  std::vector<double> mine;
+  for (int i : halo->owned_rows()) mine.insert(mine.end(), field.begin() + i * width, field.begin() + (i + 1) * width);
+  return halo->gather(mine, false);
 }
 
 template <int Dim>
@@ -54,28 +128,37 @@ void Recorder<Dim>::write_frame() {
     copy_to_host(h, view);
     return std::vector<double>(h.data(), h.data() + h.size());
   };
-  const auto& p = particles_;
+  const auto& p = sim_.particles();
   drain_cracks();  // a frame shows the cracks formed up to it (io/xdmf.hpp)
   std::vector<double> damage(p.count, 0.0);
-  if (scene_.flat_joint.enabled) damage = host(particle_damage<Dim>(sim_.contacts(), sim_.joints(), installed_bonds_));
+  if (scene_.flat_joint.enabled) {
+    Kokkos::View<int*> installed = installed_bonds_;
+    if (const HaloHook<Dim>* halo = sim_.halo()) {  // the owned rows' counts, in this numbering
+      const std::vector<int>& owned = halo->owned_rows();
+      installed = Kokkos::View<int*>("installed_bonds", p.count);
+      copy_rows(installed_bonds_, first_rows(owned.size()), installed, owned);
+    }
+    damage = host(particle_damage<Dim>(sim_.contacts(), sim_.joints(), installed));
+  }
   const std::uint64_t joints = write_joint_rows();
-  out_->append_row("frame_rows", {static_cast<double>(sim_.step_count()), static_cast<double>(out_->rows("cracks")),
-                                  static_cast<double>(out_->rows("ae_events"))});
   // The frame's fields by name from the particles' one field list; damage is derived.
   std::vector<std::vector<double>> fields;
   for (const auto& field : frame_fields<Dim>()) {
     if (field.name == "damage") {
-      fields.push_back(std::move(damage));
+      fields.push_back(whole_model(damage));
       continue;
     }
     Particles<Dim>::visit_fields(p, [&](const char* name, const auto& view) {
-      if (field.name == name) fields.push_back(host(view));
+      if (field.name == name) fields.push_back(whole_model(host(view)));
     });
   }
+  if (!out_) return;  // another rank writes
+  out_->append_row("frame_rows", {static_cast<double>(sim_.step_count()), static_cast<double>(out_->rows("cracks")),
+                                  static_cast<double>(out_->rows("ae_events"))});
   out_->append_frame(sim_.step_count(), sim_.time(), fields);
   xdmf_->add_frame(*out_, sim_.step_count(), sim_.time(), joints);
   if (fabric_) {
-    const RoseHistogram rose = fabric_->rose(particles_, sim_.contacts(), sim_.joints());
+    const RoseHistogram rose = fabric_->rose(p, sim_.contacts(), sim_.joints());
     for (const auto& row : fabric_rose_rows(rose, sim_.step_count(), sim_.time())) out_->append_row("fabric_rose", row);
   }
 }
@@ -83,7 +166,37 @@ void Recorder<Dim>::write_frame() {
 template <int Dim>
 std::uint64_t Recorder<Dim>::write_joint_rows() {
   if (!scene_.flat_joint.enabled) return 0;
-  const JointRows rows = joint_rows<Dim>(sim_.contacts(), sim_.joints(), bonded_joint_keys_);
+  const JointRows rows = joint_rows<Dim>(sim_.contacts(), sim_.joints(), bonded_joint_keys_now());
+  if (HaloHook<Dim>* halo = sim_.halo()) {
+    // The joints of the owned first particles, in global ids, rank after rank: the single
+    // process's contact order.
+    constexpr int kRow = 6;
+    const auto pairs = mirror_on_host(rows.pairs);
+    const auto state = mirror_on_host(rows.state);
+    const auto bonded = mirror_on_host(rows.bonded);
+    const auto normal = mirror_on_host(rows.normal_force), shear = mirror_on_host(rows.shear_force);
+    const auto id = mirror_on_host(halo->global_ids());
+    const auto ghost = mirror_on_host(halo->ghosts());
+    std::vector<double> mine;
+    for (int s = 0; s < rows.count; ++s)
+      if (!ghost(pairs(s, 0)))
+        mine.insert(mine.end(), {static_cast<double>(id(pairs(s, 0))), static_cast<double>(id(pairs(s, 1))),
+                                 static_cast<double>(state(s)), static_cast<double>(bonded(s)), normal(s), shear(s)});
+    const std::vector<double> all = halo->gather(mine, false);
+    if (!out_) return 0;
+    const std::size_t count = all.size() / kRow;
+    RowValues pair_values, state_values, bonded_values, normal_values, shear_values;
+    for (std::size_t r = 0; r < count; ++r) {
+      const double* v = &all[r * kRow];
+      pair_values.integer.insert(pair_values.integer.end(), {static_cast<std::int64_t>(v[0]), static_cast<std::int64_t>(v[1])});
+      state_values.integer.push_back(static_cast<std::int64_t>(v[2]));
+      bonded_values.integer.push_back(static_cast<std::int64_t>(v[3]));
+      normal_values.real.push_back(v[4]);
+      shear_values.real.push_back(v[5]);
+    }
+    out_->append_frame_rows("joint_frames", count, {pair_values, state_values, bonded_values, normal_values, shear_values});
+    return count;
+  }
   auto integers = [](auto view) {
     auto h = mirror_on_host(view);
     return RowValues{{}, std::vector<std::int64_t>(h.data(), h.data() + h.size())};
@@ -100,9 +213,11 @@ std::uint64_t Recorder<Dim>::write_joint_rows() {
 
 template <int Dim>
 void Recorder<Dim>::drain_cracks() {
-  for (const Crack& c : sim_.drain_cracks()) {
+  std::vector<Crack> cracks = sim_.drain_cracks();
+  if (HaloHook<Dim>* halo = sim_.halo()) cracks = gathered_cracks(*halo, cracks);
+  for (const Crack& c : cracks) {
     (c.type == kTensionCrack ? summary_.tension_cracks : summary_.shear_cracks)++;
-    out_->append_row("cracks", {static_cast<double>(c.step), c.time, static_cast<double>(c.type), c.position[0],
+    if (out_) out_->append_row("cracks", {static_cast<double>(c.step), c.time, static_cast<double>(c.type), c.position[0],
                                c.position[1], c.position[2], static_cast<double>(c.first),
                                static_cast<double>(c.second), static_cast<double>(c.element)});
   }
@@ -114,14 +229,16 @@ double Recorder<Dim>::sample(const SpecimenMeasure& m, const EnergyBalance& e, d
   if (scene_.flat_joint.enabled) summary_.bonds_intact = sim_.joint_counts().bonded_elements;
   const double work_scale = std::max({std::fabs(e.wall_work), e.stored(), 1e-300});
   const double unbalanced = sim_.unbalanced_force_ratio();
-  out_->append_row("time_series",
+  const double coordination = sim_.coordination();
+  ++rows_;
+  if (out_) out_->append_row("time_series",
                    {static_cast<double>(sim_.step_count()), sim_.time(), axial_strain, lateral_strain,
                     volumetric_strain, m.axial_stress, m.lateral_stress, m.axial_stress - m.lateral_stress,
                     static_cast<double>(summary_.bonds_intact), static_cast<double>(summary_.tension_cracks),
                     static_cast<double>(summary_.shear_cracks), e.kinetic, e.elastic, e.slip_and_viscous, e.damping,
                     e.bond_breakage, e.wall_work, e.error() / work_scale, unbalanced,
-                    sim_.coordination(), platen_speed(sim_.walls())});
-  if (++rows_ % 50 == 0) out_->flush();
+                    coordination, platen_speed(sim_.walls())});
+  if (out_ && rows_ % 50 == 0) out_->flush();
   if (fabric_ && rows_ % scene_.fabric.interval == 0) write_fabric_row(axial_strain);
   if (ae_) {
     if (loading_stage_) ae_->strain().add(sim_.step_count(), axial_strain);
@@ -143,6 +260,7 @@ template <int Dim>
 void Recorder<Dim>::write_curve_analysis(const std::vector<long>& steps, const std::vector<double>& times,
                                          const std::vector<CurvePoint>& curve, long start_step, double start_time,
                                          double confining_stress) {
+  if (!out_) return;  // another rank writes
   const auto& c = summary_.curve;
   out_->append_row("curve_analysis",
                    {static_cast<double>(start_step), start_time, confining_stress, summary_.peak_stress, c.peak,
@@ -167,7 +285,7 @@ void Recorder<Dim>::write_curve_analysis(const std::vector<long>& steps, const s
 
 template <int Dim>
 void Recorder<Dim>::write_fabric_row(double axial_strain) {
-  const auto sums = fabric_->sums(particles_, sim_.contacts(), sim_.joints());
+  const auto sums = fabric_->sums(sim_.particles(), sim_.contacts(), sim_.joints());
   std::array<FabricMeasures, kFabricClasses> classes;
   for (int c = 0; c < kFabricClasses; ++c) classes[c] = fabric_measures(sums[c], Dim, fabric_->loading_axis());
   out_->append_row("fabric", fabric_row(Dim, sim_.step_count(), sim_.time(), axial_strain, classes));
@@ -281,7 +399,13 @@ void Recorder<Dim>::resumed_from(const std::string& path) {
 // After a checkpoint, with the output flushed.
 template <int Dim>
 void Recorder<Dim>::stop(int signal_number, const std::string& stage) {
-  out_->flush();
+  if (out_) out_->flush();
+  if (sim_.halo())
+    throw Interrupted(std::string("stopped by ") + signal_name(signal_number) + " at step " +
+                          std::to_string(sim_.step_count()) + " (" + stage + "); the output \"" + summary_.output_file +
+                          "\" holds everything up to here; a run over several processes writes no checkpoint yet "
+                          "(docs/scaling.md)",
+                      signal_number);
   std::string message = std::string("stopped by ") + signal_name(signal_number) + " at step " +
                         std::to_string(sim_.step_count()) + " (" + stage + "); the output \"" + out_->path() +
                         "\" holds everything up to here; ";
@@ -295,6 +419,7 @@ void Recorder<Dim>::stop(int signal_number, const std::string& stage) {
 
 template <int Dim>
 std::string Recorder<Dim>::files_after_fault() const {
+  if (!out_ && sim_.halo()) return "";  // rank 0 names the files
   std::string text = "; the output \"" + (out_ ? out_->path() : std::string()) + "\" holds the run up to its last flush";
   if (checkpoints_.last_step >= 0)
     text += "; the last checkpoint, \"" + checkpoints_.last_path + "\", is of step " + std::to_string(checkpoints_.last_step);

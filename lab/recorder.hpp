@@ -50,12 +50,14 @@ struct CheckpointSchedule {
 template <int Dim>
 class Recorder {
  public:
-  // The fabric and the acoustic-emission catalogue when the scene asks for them; `particles` are
-  // those the frames show. The summary's crack and bond counts are kept here.
-  Recorder(const Scene& scene, const Particles<Dim>& particles, Simulation<Dim>& sim, RunSummary& summary);
+  // The fabric and the acoustic-emission catalogue when the scene asks for them; the frames show
+  // the simulation's particles. The summary's crack and bond counts are kept here. With a halo
+  // (a rank of a model run by several processes) every rank calls the same methods at the same
+  // points: the frames, joint rows and cracks are gathered to rank 0, which writes them.
+  Recorder(const Scene& scene, Simulation<Dim>& sim, RunSummary& summary);
 
-  // The files written to, from the start of the test's run on.
-  void attach(OutputFile& out, XdmfRecorder& xdmf);
+  // The files written to, from the start of the test's run on (null on ranks other than 0).
+  void attach(OutputFile* out, XdmfRecorder* xdmf);
   OutputFile& out() { return *out_; }
   // After the joints are installed: what the frames measure damage against (kernels/damage.hpp).
   void remember_installed_bonds();
@@ -104,6 +106,11 @@ class Recorder {
   void load_state(StateReader& r);
 
  private:
+  // A per-particle field of a frame (its values row by row over the simulation's particles): as
+  // it is in one process; with a halo every rank's owned rows, put together on rank 0.
+  std::vector<double> whole_model(const std::vector<double>& field) const;
+  // The installed bonded pairs' keys (kernels/damage.hpp) in the particles' present numbering.
+  Kokkos::View<std::uint64_t*> bonded_joint_keys_now() const;
   // One row of the fabric table; during the loading stage also a point of the summary's trace.
   void write_fabric_row(double axial_strain);
   // Finished acoustic-emission events (with `all`, the open ones too) into the ae_events table.
@@ -113,13 +120,14 @@ class Recorder {
 
   static constexpr int kLoadingAxis = Dim - 1;  // lab/specimen.hpp: y in 2D, z in 3D
   const Scene& scene_;
-  const Particles<Dim>& particles_;
   Simulation<Dim>& sim_;
   RunSummary& summary_;
   OutputFile* out_ = nullptr;
   XdmfRecorder* xdmf_ = nullptr;
-  Kokkos::View<int*> installed_bonds_;                 // bonded elements per particle at installation
-  Kokkos::View<std::uint64_t*> bonded_joint_keys_;     // pairs installed bonded (kernels/damage.hpp)
+  // Bonded elements per particle at installation, and the pairs installed bonded; with a halo
+  // those of the owned particles (in owned order) and the pairs in global ids.
+  Kokkos::View<int*> installed_bonds_;
+  Kokkos::View<std::uint64_t*> bonded_joint_keys_;
   long rows_ = 0;
   std::unique_ptr<ContactFabric<Dim>> fabric_;  // only when the scene asks for fabric
   bool loading_stage_ = false;

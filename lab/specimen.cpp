@@ -160,21 +160,27 @@ void servo_walls(WallSet<Dim>& walls, const std::vector<WallLoad<Dim>>& loads, d
 }
 
 template <int Dim>
-double particle_lateral_strain(const Particles<Dim>& p, const typename Particles<Dim>::Vectors& x_ref) {
+double particle_lateral_strain(const Particles<Dim>& p, const typename Particles<Dim>::Vectors& x_ref,
+                               HaloHook<Dim>* halo) {
   constexpr int kLateral = Dim - 1;
   using Sums = compat::SumArray<4 * kLateral>;  // per axis: sum x, sum u, sum x u, sum x x
   auto x = p.x;
+  Kokkos::View<int*> rows;  // the particle of each row of x_ref
+  if (halo) rows = device_copy("owned_rows", halo->owned_rows());
+  const bool by_row = halo != nullptr;
   Sums sums;
-  reduce_to_host("particle_lateral_strain", p.count, KOKKOS_LAMBDA(int i, Sums& s) {
+  reduce_to_host("particle_lateral_strain", x_ref.extent(0), KOKKOS_LAMBDA(int r, Sums& s) {
+    const int i = by_row ? rows(r) : r;
     for (int k = 0; k < kLateral; ++k) {
-      const double x0 = x_ref(i, k), u = x(i, k) - x_ref(i, k);
+      const double x0 = x_ref(r, k), u = x(i, k) - x_ref(r, k);
       s.v[4 * k] += x0;
       s.v[4 * k + 1] += u;
       s.v[4 * k + 2] += x0 * u;
       s.v[4 * k + 3] += x0 * x0;
     }
   }, Kokkos::Sum<Sums>(sums));
-  const double n = p.count;
+  if (halo) halo->sum_over_ranks(sums.v, 4 * kLateral);  // in rank order: not the one process's bits
+  const double n = halo ? halo->total_particles() : p.count;
   double strain = 0.0;
   for (int k = 0; k < kLateral; ++k) {
     const double* s = &sums.v[4 * k];
@@ -184,8 +190,8 @@ double particle_lateral_strain(const Particles<Dim>& p, const typename Particles
   return strain / kLateral;
 }
 
-template double particle_lateral_strain<2>(const Particles<2>&, const Particles<2>::Vectors&);
-template double particle_lateral_strain<3>(const Particles<3>&, const Particles<3>::Vectors&);
+template double particle_lateral_strain<2>(const Particles<2>&, const Particles<2>::Vectors&, HaloHook<2>*);
+template double particle_lateral_strain<3>(const Particles<3>&, const Particles<3>::Vectors&, HaloHook<3>*);
 template void servo_walls<2>(WallSet<2>&, const std::vector<WallLoad<2>>&, double, double, double, double, bool);
 template void servo_walls<3>(WallSet<3>&, const std::vector<WallLoad<3>>&, double, double, double, double, bool);
 template WallSet<2> container_walls<2>(const std::string&, double, double, double, double, double);

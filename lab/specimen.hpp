@@ -46,9 +46,12 @@ void servo_walls(WallSet<Dim>& walls, const std::vector<WallLoad<Dim>>& loads, d
 
 // Lateral strain of the particle cloud since x_ref, compression positive: the least-squares
 // slope of the displacement u_k against x_k for each lateral axis k, averaged over them.
-// It needs no wall in contact, so it serves the unconfined test too.
+// It needs no wall in contact, so it serves the unconfined test too. With a halo (a rank of a
+// model run by several processes), x_ref holds the rank's owned particles (halo->owned_rows())
+// and the fit's sums are the whole model's.
 template <int Dim>
-double particle_lateral_strain(const Particles<Dim>& p, const typename Particles<Dim>::Vectors& x_ref);
+double particle_lateral_strain(const Particles<Dim>& p, const typename Particles<Dim>::Vectors& x_ref,
+                               HaloHook<Dim>* halo = nullptr);
 
 template <int Dim>
 Particles<Dim> particles_from_specimen(const SpecimenData& specimen, double density);
