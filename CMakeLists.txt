@@ -204,7 +204,7 @@ if(FJDEM_BUILD_TESTS)
         add_test(NAME mpi_${name}_np${ranks}_equals_one_process
                  COMMAND ${MPIEXEC_EXECUTABLE} ${MPIEXEC_NUMPROC_FLAG} ${ranks} --oversubscribe ${MPIEXEC_PREFLAGS}
                          $<TARGET_FILE:fjdem_mpi_check> ${scene} ${steps} ${ARGN} ${MPIEXEC_POSTFLAGS})
-        set_tests_properties(mpi_${name}_np${ranks}_equals_one_process PROPERTIES
+        set_tests_properties(mpi_${name}_np${ranks}_equals_one_process PROPERTIES PROCESSORS ${ranks}
                              ENVIRONMENT "OMP_NUM_THREADS=1;OMPI_ALLOW_RUN_AS_ROOT=1;OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1")
       endforeach()
     endfunction()
@@ -223,7 +223,7 @@ if(FJDEM_BUILD_TESTS)
              COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/tests/mpi/kill_restart.sh ${MPIEXEC_EXECUTABLE}
                      $<TARGET_FILE:fjdem_mpi_check> ${CMAKE_CURRENT_SOURCE_DIR}/scenes/tests/small_bonded_2d.toml 7000 3000
                      --set loading.platen_speed=0.2)
-    set_tests_properties(mpi_kill_one_rank_and_restart_equals_one_process PROPERTIES
+    set_tests_properties(mpi_kill_one_rank_and_restart_equals_one_process PROPERTIES PROCESSORS 2
                          ENVIRONMENT "OMP_NUM_THREADS=1;OMPI_ALLOW_RUN_AS_ROOT=1;OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1")
     # fjdem run under mpirun: the whole test's output file against the single process's.
     foreach(ranks 1 2 4)
@@ -236,9 +236,19 @@ if(FJDEM_BUILD_TESTS)
                        --set specimen.height=0.04 --set specimen.mean_radius=1.5e-3 --set flat_joint.tensile_strength=3e6
                        --set flat_joint.cohesion=4.5e6 --set acoustic_emission.enabled=false --set fabric.enabled=false)
     endforeach()
+    add_test(NAME mpi_run_kill_one_rank_while_it_checkpoints_and_restart_equals_one_process
+             COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/tests/mpi/run_kill_restart.sh $<TARGET_FILE:fjdem>
+                     $<TARGET_FILE:fjdem_kill_shim> ${CMAKE_CURRENT_SOURCE_DIR}/scenes/tests/small_bonded_2d.toml)
     add_test(NAME mpi_run_refuses_what_it_cannot_do_yet_and_stops_every_rank_on_a_fault
              COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/tests/mpi/run_refusals.sh $<TARGET_FILE:fjdem>
                      ${CMAKE_CURRENT_SOURCE_DIR}/scenes)
+    # Ranks spin while they wait: two 4-rank tests side by side on 2 cores run 8 times slower.
+    foreach(ranks 1 2 4)
+      set_tests_properties(mpi_run_2d_np${ranks}_output_equals_one_process mpi_run_3d_np${ranks}_output_equals_one_process
+                           PROPERTIES PROCESSORS ${ranks})
+    endforeach()
+    set_tests_properties(mpi_run_kill_one_rank_while_it_checkpoints_and_restart_equals_one_process
+                         mpi_run_refuses_what_it_cannot_do_yet_and_stops_every_rank_on_a_fault PROPERTIES PROCESSORS 2)
   endif()
 
   # The layers (README, Layout): every include points down, and a wrong-way one is caught.

@@ -55,6 +55,7 @@ class HaloHook {
   virtual const Particles<Dim>& local_particles() const = 0;
   // For the laboratory's output, which rank 0 writes (lab/recorder.cpp):
   virtual int rank() const = 0;
+  virtual int ranks() const = 0;
   // The local index of each owned particle, ascending. Ranks own ranges of global ids, rank
   // after rank, so their owned rows put together are every particle in global id order.
   virtual const std::vector<int>& owned_rows() const = 0;
@@ -72,13 +73,14 @@ inline bool launched_by_mpirun() {
 
 // What the laboratory driver asks of the launcher for a run over several processes (fjdem run
 // under mpirun, apps/fjdem.cpp): the ranks, and each rank's halo over the whole model `all`
-// (the same on every rank) with ghosts out to `reach`.
+// (the same on every rank) with ghosts out to `reach`: chosen, or at a restart the local
+// particles `ids` (global ids, ascending) a checkpoint recorded.
 struct HaloMaker {
   virtual ~HaloMaker() = default;
   virtual int rank() const = 0;
   virtual int ranks() const = 0;
-  virtual std::shared_ptr<HaloHook<2>> make(const Particles<2>& all, double reach) const = 0;
-  virtual std::shared_ptr<HaloHook<3>> make(const Particles<3>& all, double reach) const = 0;
+  virtual std::shared_ptr<HaloHook<2>> make(const Particles<2>& all, double reach, const std::vector<int>& ids) const = 0;
+  virtual std::shared_ptr<HaloHook<3>> make(const Particles<3>& all, double reach, const std::vector<int>& ids) const = 0;
 };
 
 }  // namespace fjdem

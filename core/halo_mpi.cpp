@@ -446,12 +446,14 @@ MpiHaloMaker::MpiHaloMaker() {
   MPI_Comm_size(MPI_COMM_WORLD, &ranks_);
 }
 
-std::shared_ptr<HaloHook<2>> MpiHaloMaker::make(const Particles<2>& all, double reach) const {
-  return std::make_shared<MpiHalo<2>>(MPI_COMM_WORLD, all, reach);
+std::shared_ptr<HaloHook<2>> MpiHaloMaker::make(const Particles<2>& all, double reach, const std::vector<int>& ids) const {
+  if (ids.empty()) return std::make_shared<MpiHalo<2>>(MPI_COMM_WORLD, all, reach);
+  return std::make_shared<MpiHalo<2>>(MPI_COMM_WORLD, all, reach, 0.0, ids);
 }
 
-std::shared_ptr<HaloHook<3>> MpiHaloMaker::make(const Particles<3>& all, double reach) const {
-  return std::make_shared<MpiHalo<3>>(MPI_COMM_WORLD, all, reach);
+std::shared_ptr<HaloHook<3>> MpiHaloMaker::make(const Particles<3>& all, double reach, const std::vector<int>& ids) const {
+  if (ids.empty()) return std::make_shared<MpiHalo<3>>(MPI_COMM_WORLD, all, reach);
+  return std::make_shared<MpiHalo<3>>(MPI_COMM_WORLD, all, reach, 0.0, ids);
 }
 
 }  // namespace fjdem

@@ -53,6 +53,7 @@ class MpiHalo : public HaloHook<Dim> {
   double min_over_ranks(double value) override;
   void sum_walls(const WallPartials& partials, int slots, double* sums) override;
   int rank() const override { return rank_; }
+  int ranks() const override { return ranks_; }
   const std::vector<int>& owned_rows() const override { return owned_rows_; }
   std::vector<double> gather(const std::vector<double>& values, bool on_every_rank) override;
 
@@ -91,8 +92,8 @@ class MpiHaloMaker : public HaloMaker {
   MpiHaloMaker();
   int rank() const override { return rank_; }
   int ranks() const override { return ranks_; }
-  std::shared_ptr<HaloHook<2>> make(const Particles<2>& all, double reach) const override;
-  std::shared_ptr<HaloHook<3>> make(const Particles<3>& all, double reach) const override;
+  std::shared_ptr<HaloHook<2>> make(const Particles<2>& all, double reach, const std::vector<int>& ids) const override;
+  std::shared_ptr<HaloHook<3>> make(const Particles<3>& all, double reach, const std::vector<int>& ids) const override;
 
  private:
   int rank_ = 0, ranks_ = 1;

@@ -101,6 +101,9 @@ void check_run_files(const Scene& scene, const RunOptions& options, const std::s
 // The checkpoint a run goes on from, checked against the scene; sets the output to append to.
 struct RestartPoint {
   std::unique_ptr<CheckpointReader> reader;
+  // A run over several processes: this rank's particles, and on rank r > 0 its own file.
+  std::vector<int> ids;
+  std::unique_ptr<CheckpointReader> rank_reader;
   std::map<std::string, std::uint64_t> sizes;  // of the output's datasets at the checkpoint
   std::string output_created;
   long step = 0;
@@ -137,6 +140,25 @@ RestartPoint open_restart(const Scene& scene, const RunOptions& options, std::st
     point.output_created = r.text("output_created");
     point.step = r.integer("step");
   }
+  const HaloMaker* halos = options.halos;
+  if (!r.has_group("halo")) {
+    if (halos) r.fail("written by a run in one process: go on without mpirun");
+  } else {
+    auto g = r.group("halo");
+    const auto ranks = r.integer("ranks");
+    const std::string again = "go on with mpirun -np " + std::to_string(ranks) + " fjdem run ... --restart " + options.restart;
+    if (!halos) r.fail("written by a run over " + std::to_string(ranks) + " processes: " + again);
+    if (ranks != halos->ranks())
+      r.fail("written by a run over " + std::to_string(ranks) + " processes, this one has " +
+             std::to_string(halos->ranks()) + " (a restart on another count is not built yet): " + again);
+    if (halos->rank() == 0) point.ids = r.vector<int>("ids");
+  }
+  if (halos && halos->rank() > 0) {
+    point.rank_reader =
+        std::make_unique<CheckpointReader>(rank_checkpoint_path(options.restart, point.step, halos->rank()));
+    auto g = point.rank_reader->group("halo");
+    point.ids = point.rank_reader->vector<int>("ids");
+  }
   auto g = r.group("output");
   const auto names = r.strings("datasets");
   const auto entries = r.vector<std::uint64_t>("entries");
@@ -166,15 +188,10 @@ void check_over_ranks(const Scene& scene, const RunOptions& options) {
     throw InputError(what + ": not yet in a run over several processes (mpirun; docs/scaling.md); allowed: " + allowed);
   };
   if (options.pack_only) refuse("fjdem pack", "fjdem run");
-  if (!options.restart.empty()) refuse("--restart", "a run from the start");
   if (scene.acoustic_emission.enabled) refuse("acoustic_emission.enabled = true", "false");
   if (scene.fabric.enabled) refuse("fabric.enabled = true", "false");
   if (scene.membrane.enabled) refuse("membrane.enabled = true", "false");
   if (scene.dic.enabled) refuse("dic.enabled = true", "false");
-  if (scene.checkpoint.interval_steps > 0)
-    refuse("checkpoint.interval_steps = " + std::to_string(scene.checkpoint.interval_steps), "0");
-  if (scene.checkpoint.interval_minutes > 0)
-    refuse("checkpoint.interval_minutes = " + std::to_string(scene.checkpoint.interval_minutes), "0");
 }
 
 template <int Dim>
@@ -197,13 +214,17 @@ RunSummary run_dimension(const Scene& scene, const RunOptions& options) {
   RestartPoint restart_point;
   if (restart) {
     restart_point = open_restart(scene, options, summary.output_file);
-    restore_output(options, summary.output_file);
+    if (writes) restore_output(options, summary.output_file);
   }
   const CheckpointSchedule checkpoints = checkpoint_schedule(scene, summary.output_file);
   // The files are checked before any step: before packing, or once the specimen is read.
   const bool packs = !restart && scene.specimen.load_from.empty();
   if (packs) check_run_files<Dim>(scene, options, summary.output_file, draw_radii(scene).size(), false);
-  SpecimenData specimen = restart ? read_specimen(summary.output_file, "the output of --restart")  // the specimen the run began with
+  // The specimen the run began with; the ranks that do not write read it from the output's copy
+  // beside the checkpoint, which rank 0 may be copying back into the output meanwhile.
+  const std::string copy = restart ? output_copy_path(options.restart) : std::string();
+  const bool from_copy = restart && !writes && std::filesystem::is_regular_file(copy);
+  SpecimenData specimen = restart ? read_specimen(from_copy ? copy : summary.output_file, "the output of --restart")
                           : packs ? pack_specimen<Dim>(scene, progress)
                                   : read_specimen(scene.specimen.load_from);
   if (!packs) check_run_files<Dim>(scene, options, summary.output_file, specimen.count(), restart);
@@ -215,7 +236,7 @@ RunSummary run_dimension(const Scene& scene, const RunOptions& options) {
   summary.mean_overlap_ratio = specimen.mean_overlap_ratio;
   summary.floaters_removed = specimen.floaters_removed;
 
-  LaboratoryTest<Dim> test(scene, specimen, progress, summary, halos);
+  LaboratoryTest<Dim> test(scene, specimen, progress, summary, halos, restart_point.ids);
   test.set_checkpoints(checkpoints);
   std::optional<OutputFile> out;
   std::optional<XdmfRecorder> xdmf;
@@ -233,12 +254,13 @@ RunSummary run_dimension(const Scene& scene, const RunOptions& options) {
   }
   if (restart) {
     try {
-      test.load_checkpoint(*restart_point.reader);  // its state is checked as the run's would be
+      // Its state is checked as the run's would be.
+      test.load_checkpoint(restart_point.rank_reader ? *restart_point.rank_reader : *restart_point.reader);
     } catch (const RuntimeError& e) {
       throw RuntimeError(std::string(e.what()) + "; the last checkpoint, \"" + options.restart +
                          "\", holds this state, so the run cannot go on from it");
     }
-    xdmf->resume(*out);  // the frames written before the checkpoint
+    if (writes) xdmf->resume(*out);  // the frames written before the checkpoint
     summary.restarted_from_step = restart_point.step;
   }
   test.run(!options.pack_only && scene.loading.mode != "none", out ? &*out : nullptr, xdmf ? &*xdmf : nullptr);

@@ -137,7 +137,8 @@ void count_quasi_static_warnings(const LoadingProgress& loading, double limit, R
 
 template <int Dim>
 typename LaboratoryTest<Dim>::Start LaboratoryTest<Dim>::start_of(const Scene& scene, const SpecimenData& specimen,
-                                                                  const HaloMaker* halos) {
+                                                                  const HaloMaker* halos,
+                                                                  const std::vector<int>& restart_ids) {
   Start start{particles_from_specimen<Dim>(specimen, scene.material.density), laboratory_config<Dim>(scene, specimen),
               nullptr};
   if (!halos) return start;
@@ -146,15 +147,15 @@ typename LaboratoryTest<Dim>::Start LaboratoryTest<Dim>::start_of(const Scene& s
   SimulationConfig& config = start.config;
   config.skin = kDefaultSkinRadii * mean_radius(start.particles);
   const double largest = *std::max_element(specimen.radius.begin(), specimen.radius.end());
-  start.halo = halos->make(start.particles, 2.0 * largest + config.range + config.skin);
+  start.halo = halos->make(start.particles, 2.0 * largest + config.range + config.skin, restart_ids);
   start.particles = start.halo->local_particles();
   return start;
 }
 
 template <int Dim>
 LaboratoryTest<Dim>::LaboratoryTest(const Scene& scene, const SpecimenData& specimen, Progress& progress,
-                                    RunSummary& summary, const HaloMaker* halos)
-    : LaboratoryTest(scene, specimen, progress, summary, start_of(scene, specimen, halos)) {}
+                                    RunSummary& summary, const HaloMaker* halos, const std::vector<int>& restart_ids)
+    : LaboratoryTest(scene, specimen, progress, summary, start_of(scene, specimen, halos, restart_ids)) {}
 
 template <int Dim>
 LaboratoryTest<Dim>::LaboratoryTest(const Scene& scene, const SpecimenData& specimen, Progress& progress,
@@ -280,13 +281,15 @@ void LaboratoryTest<Dim>::load_state(StateReader& r) {
 template <int Dim>
 void LaboratoryTest<Dim>::between_steps() {
   int signal_number = stop_signal();
+  bool due = recorder_.checkpoint_due();
   if (HaloHook<Dim>* halo = sim_.halo()) {
-    // Every rank stops at the step where the first of them saw the signal (mpirun passes it to
-    // each); they write no checkpoint yet.
-    signal_number = static_cast<int>(halo->max_over_ranks(signal_number));
-  } else if (signal_number != 0 || recorder_.checkpoint_due()) {
-    write_checkpoint();
+    // Every rank checkpoints and stops at the same step: a checkpoint is due when it is due on
+    // one rank (its clock), a stop when one of them saw the signal (mpirun passes it to each).
+    const int agreed = static_cast<int>(halo->max_over_ranks(2 * signal_number + (due ? 1 : 0)));
+    signal_number = agreed / 2;
+    due = agreed % 2 == 1;
   }
+  if (signal_number != 0 || due) write_checkpoint();
   if (signal_number == 0) return;
   recorder_.stop(signal_number, std::string(stage_ == Stage::kLoading ? "loading" : "confining") +
                                     " stage, its step " + std::to_string(stage_steps_));

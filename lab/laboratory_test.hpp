@@ -60,9 +60,10 @@ class LaboratoryTest {
  public:
   // Builds the simulation (the time step is checked here) and installs the joints; nothing is
   // written yet, so a refused scene leaves no output file. With `halos` this process runs its
-  // rank's part of the specimen (docs/scaling.md) and rank 0 writes the output.
+  // rank's part of the specimen (docs/scaling.md) and rank 0 writes the output; restart_ids: at
+  // a restart, the rank's particles its checkpoint recorded.
   LaboratoryTest(const Scene& scene, const SpecimenData& specimen, Progress& progress, RunSummary& summary,
-                 const HaloMaker* halos = nullptr);
+                 const HaloMaker* halos = nullptr, const std::vector<int>& restart_ids = {});
   LaboratoryTest(const LaboratoryTest&) = delete;  // its recorder refers to its simulation
   LaboratoryTest& operator=(const LaboratoryTest&) = delete;
 
@@ -93,7 +94,8 @@ class LaboratoryTest {
     SimulationConfig config;
     std::shared_ptr<HaloHook<Dim>> halo;
   };
-  static Start start_of(const Scene& scene, const SpecimenData& specimen, const HaloMaker* halos);
+  static Start start_of(const Scene& scene, const SpecimenData& specimen, const HaloMaker* halos,
+                        const std::vector<int>& restart_ids);
   LaboratoryTest(const Scene& scene, const SpecimenData& specimen, Progress& progress, RunSummary& summary,
                  const Start& start);
 

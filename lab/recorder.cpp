@@ -56,6 +56,10 @@ std::vector<Crack> gathered_cracks(HaloHook<Dim>& halo, const std::vector<Crack>
 
 }  // namespace
 
+std::string rank_checkpoint_path(const std::string& path, long step, int rank) {
+  return path + ".step" + std::to_string(step) + ".rank" + std::to_string(rank);
+}
+
 template <int Dim>
 Recorder<Dim>::Recorder(const Scene& scene, Simulation<Dim>& sim, RunSummary& summary)
     : scene_(scene), sim_(sim), summary_(summary) {
@@ -338,6 +342,44 @@ template <int Dim>
 void Recorder<Dim>::write_checkpoint(const std::function<void(StateWriter&)>& save_laboratory) {
   const ProfilingRegion region(kOutputRegion);
   const auto begin = std::chrono::steady_clock::now();
+  HaloHook<Dim>* halo = sim_.halo();
+  // With a halo: every rank's state and the global ids of its particles. The ranks r > 0 write
+  // theirs first; rank 0's file, which names the step, only once they all have.
+  auto save_rank = [&](StateWriter& w) {
+    {
+      auto g = w.group("halo");
+      w.value("ranks", halo->ranks());
+      const auto id = mirror_on_host(halo->global_ids());
+      w.vector("ids", std::vector<int>(id.data(), id.data() + id.extent(0)));
+    }
+    {
+      auto g = w.group("simulation");
+      sim_.save_state(w);
+    }
+    auto g = w.group("laboratory");
+    save_laboratory(w);
+  };
+  if (halo) {
+    drain_cracks();  // the time loop's state holds no cracks a rebuild took and not yet recorded
+    const std::string mine = rank_checkpoint_path(checkpoints_.path, sim_.step_count(), halo->rank());
+    if (halo->rank() > 0) {
+      CheckpointWriter w(mine);
+      save_rank(w);
+      w.commit();
+      last_checkpoint_bytes_ = w.bytes();
+    }
+    halo->max_over_ranks(0.0);  // every rank file is in place
+    if (halo->rank() > 0) {
+      halo->max_over_ranks(0.0);  // and rank 0's file names them
+      if (!last_rank_checkpoint_.empty() && last_rank_checkpoint_ != mine) std::remove(last_rank_checkpoint_.c_str());
+      last_rank_checkpoint_ = mine;
+      checkpoints_.last_step = sim_.step_count();
+      checkpoints_.last_path = checkpoints_.path;
+      checkpoints_.last_time = std::chrono::steady_clock::now();
+      last_checkpoint_seconds_ = std::chrono::duration<double>(checkpoints_.last_time - begin).count();
+      return;
+    }
+  }
   const auto sizes = out_->dataset_sizes();  // writes the rows so far: the file holds what is counted
   // The output as counted, for a restart to put back: first, so that a kill before the checkpoint
   // is renamed leaves a copy holding at least what the older checkpoint counts.
@@ -374,15 +416,18 @@ void Recorder<Dim>::write_checkpoint(const std::function<void(StateWriter&)>& sa
     w.strings("datasets", names);
     w.vector("entries", entries);
   }
-  {
-    auto g = w.group("simulation");
-    sim_.save_state(w);
-  }
-  {
+  if (halo) {
+    save_rank(w);
+  } else {
+    {
+      auto g = w.group("simulation");
+      sim_.save_state(w);
+    }
     auto g = w.group("laboratory");
     save_laboratory(w);
   }
   w.commit();
+  if (halo) halo->max_over_ranks(0.0);  // the other ranks may now remove their older files
   checkpoints_.last_step = sim_.step_count();
   checkpoints_.last_path = checkpoints_.path;
   checkpoints_.last_time = std::chrono::steady_clock::now();
@@ -394,26 +439,25 @@ template <int Dim>
 void Recorder<Dim>::resumed_from(const std::string& path) {
   checkpoints_.last_step = sim_.step_count();
   checkpoints_.last_path = path;
+  if (sim_.halo() && sim_.halo()->rank() > 0) {  // its own file; rank 0's names the checkpoint
+    last_rank_checkpoint_ = path;
+    checkpoints_.last_path = checkpoints_.path;
+  }
 }
 
 // After a checkpoint, with the output flushed.
 template <int Dim>
 void Recorder<Dim>::stop(int signal_number, const std::string& stage) {
   if (out_) out_->flush();
-  if (sim_.halo())
-    throw Interrupted(std::string("stopped by ") + signal_name(signal_number) + " at step " +
-                          std::to_string(sim_.step_count()) + " (" + stage + "); the output \"" + summary_.output_file +
-                          "\" holds everything up to here; a run over several processes writes no checkpoint yet "
-                          "(docs/scaling.md)",
-                      signal_number);
   std::string message = std::string("stopped by ") + signal_name(signal_number) + " at step " +
-                        std::to_string(sim_.step_count()) + " (" + stage + "); the output \"" + out_->path() +
+                        std::to_string(sim_.step_count()) + " (" + stage + "); the output \"" + summary_.output_file +
                         "\" holds everything up to here; ";
   char size[96];
   std::snprintf(size, sizeof size, " (%.3g MB, written in %.3g s)", last_checkpoint_bytes_ / 1e6,
                 last_checkpoint_seconds_);
   message += "checkpoint \"" + checkpoints_.path + "\"" + size + "; go on with: fjdem run " + checkpoints_.scene_path +
-             " --restart " + checkpoints_.path + (scene_.overrides.empty() ? "" : " and the same --set overrides");
+             " --restart " + checkpoints_.path + (scene_.overrides.empty() ? "" : " and the same --set overrides") +
+             (sim_.halo() ? " under mpirun -np " + std::to_string(sim_.halo()->ranks()) : "");
   throw Interrupted(message, signal_number);
 }
 
@@ -429,6 +473,12 @@ std::string Recorder<Dim>::files_after_fault() const {
 template <int Dim>
 void Recorder<Dim>::save_state(StateWriter& w) const {
   w.records("fabric_trace", fabric_trace_);
+  if (sim_.halo() && scene_.flat_joint.enabled) {
+    // A restart's ghosts are those of the checkpoint, not of the installation: what the frames
+    // measure damage against comes from here.
+    w.view("installed_bonds", installed_bonds_);
+    w.view("bonded_joint_keys", bonded_joint_keys_);
+  }
   if (ae_) {
     auto g = w.group("acoustic_emission");
     ae_->save_checkpoint(w);
@@ -438,6 +488,10 @@ void Recorder<Dim>::save_state(StateWriter& w) const {
 template <int Dim>
 void Recorder<Dim>::load_state(StateReader& r) {
   fabric_trace_ = r.records<FabricPoint>("fabric_trace");
+  if (sim_.halo() && scene_.flat_joint.enabled) {
+    installed_bonds_ = r.view<Kokkos::View<int*>>("installed_bonds", "installed_bonds");
+    bonded_joint_keys_ = r.view<Kokkos::View<std::uint64_t*>>("bonded_joint_keys", "bonded_joint_keys");
+  }
   if (ae_) {
     auto g = r.group("acoustic_emission");
     ae_->load_checkpoint(r);

@@ -47,6 +47,11 @@ struct CheckpointSchedule {
   }
 };
 
+// A run over several processes checkpoints into one file per rank: rank 0 into the checkpoint's
+// path, written last, which names the step; rank r > 0 into this path for that step, written
+// first. A kill at any moment leaves rank 0's file naming a step whose rank files are complete.
+std::string rank_checkpoint_path(const std::string& path, long step, int rank);
+
 template <int Dim>
 class Recorder {
  public:
@@ -135,6 +140,7 @@ class Recorder {
   std::vector<FabricPoint> fabric_trace_;  // loading stage
   std::optional<AeCatalogue> ae_;          // only when the scene asks for acoustic emission
   CheckpointSchedule checkpoints_;
+  std::string last_rank_checkpoint_;  // with a halo on rank r > 0: its file of the last checkpoint
   std::uint64_t last_checkpoint_bytes_ = 0;
   double last_checkpoint_seconds_ = 0;
 };

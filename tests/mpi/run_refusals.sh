@@ -1,6 +1,7 @@
 #!/bin/bash
 # fjdem under mpirun refuses, before any step and with exit code 2, what a run over several
-# processes cannot do yet (docs/scaling.md), naming the key and what is allowed; and an unstable
+# processes cannot do yet (docs/scaling.md), naming the key and what is allowed, and a restart
+# from a single process's checkpoint; and an unstable
 # run is stopped on every rank at the same step, with rank 0's output closed.
 #   run_refusals.sh FJDEM SCENES_FOLDER
 set -uo pipefail
@@ -23,7 +24,9 @@ expect() {  # expect CODE TEXT -- fjdem arguments
 small=$scenes/tests/small_bonded_2d.toml
 expect 2 'acoustic_emission.enabled = true: not yet in a run over several processes' -- \
   run "$small" --output "$work/a.h5" --set acoustic_emission.enabled=true
-expect 2 'checkpoint.interval_steps = 500: not yet' -- run "$small" --output "$work/a.h5" --set checkpoint.interval_steps=500
+OMP_NUM_THREADS=1 "$fjdem" run "$small" --output "$work/c.h5" --quiet --set checkpoint.interval_steps=2000 > /dev/null
+expect 2 'written by a run in one process: go on without mpirun' -- \
+  run "$small" --restart "$work/c.ckpt.h5" --set checkpoint.interval_steps=2000
 expect 2 'only fjdem run runs over several processes' -- pack "$small" --output "$work/a.h5"
 [ -e "$work/a.h5" ] && { echo "FAILED: a refused run left $work/a.h5"; status=1; }
 # Three times the critical time step, forced: the kinetic-energy check stops every rank at step 10.
