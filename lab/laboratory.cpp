@@ -194,6 +194,24 @@ void check_over_ranks(const Scene& scene, const RunOptions& options) {
   if (scene.dic.enabled) refuse("dic.enabled = true", "false");
 }
 
+// The ranks' loads at the end of a run over several processes: ghosts and listed pairs (every
+// rank calls it).
+template <int Dim>
+void summarise_ranks(const Simulation<Dim>& sim, RunSummary& summary) {
+  HaloHook<Dim>* halo = sim.halo();
+  if (!halo) return;
+  const auto ghost = mirror_on_host(halo->ghosts());
+  double load[2] = {0.0, static_cast<double>(sim.contacts().count)};  // ghosts, listed pairs
+  for (std::size_t i = 0; i < ghost.extent(0); ++i) load[0] += ghost(i);
+  auto& r = summary.ranks;
+  r.count = halo->ranks();
+  r.most_ghosts = halo->max_over_ranks(load[0]);
+  r.most_pairs = halo->max_over_ranks(load[1]);
+  halo->sum_over_ranks(load, 2);
+  r.mean_ghosts = load[0] / r.count;
+  r.mean_pairs = load[1] / r.count;
+}
+
 template <int Dim>
 RunSummary run_dimension(const Scene& scene, const RunOptions& options) {
   const auto wall_start = std::chrono::steady_clock::now();
@@ -274,6 +292,7 @@ RunSummary run_dimension(const Scene& scene, const RunOptions& options) {
   }
 
   const auto& sim = test.simulation();
+  summarise_ranks(sim, summary);
   const auto e = sim.energy();
   summary.energy_error = std::fabs(e.error()) / std::max({std::fabs(e.wall_work), e.stored(), 1e-300});
   summary.dt = sim.dt();

@@ -103,6 +103,14 @@ std::string format_summary(const RunSummary& s) {
     o << "  stop: " << s.stop_reason << "\n";
   }
   if (s.restarted_from_step >= 0) row(o, "restarted from step", "%.0f", static_cast<double>(s.restarted_from_step));
+  if (s.ranks.count > 1) {
+    row(o, "MPI ranks", "%.0f", static_cast<double>(s.ranks.count));
+    char line[160];
+    std::snprintf(line, sizeof line, "  %-32s %.0f / %.1f\n", "  ghosts a rank, most / mean", s.ranks.most_ghosts,
+                  s.ranks.mean_ghosts);
+    o << line;
+    row(o, "  load imbalance (listed pairs)", "%.3f", s.ranks.mean_pairs > 0 ? s.ranks.most_pairs / s.ranks.mean_pairs : 1.0);
+  }
   if (s.checkpoint_bytes > 0) {
     o << "  checkpoint: " << s.checkpoint_file << "\n";
     row(o, "  last checkpoint [MB]", "%.3g", s.checkpoint_bytes / 1e6);

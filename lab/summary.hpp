@@ -39,6 +39,12 @@ struct RunSummary {
   AeStatistics acoustic_emission;  // the catalogue's statistics, when acoustic emission is on
   MembraneRunSummary membrane_dic;  // the membrane and the virtual DIC, when the scene has them
   long restarted_from_step = -1;   // the checkpoint's step, when the run went on from one
+  // A run over several processes, at its end: the ranks' ghosts and listed pairs (a rank's work
+  // a step), the most on one rank against the mean: the load imbalance (docs/scaling.md).
+  struct Ranks {
+    int count = 1;
+    double most_ghosts = 0, mean_ghosts = 0, most_pairs = 0, mean_pairs = 0;
+  } ranks;
   std::string checkpoint_file;
   std::uint64_t checkpoint_bytes = 0;  // of the last checkpoint this process wrote (0: none)
   double checkpoint_seconds = 0;       // its write time, s
