@@ -8,6 +8,12 @@
 
 #include "core/transfer.hpp"
 
+#if defined(KOKKOS_ENABLE_CUDA)
+#include <cuda_runtime_api.h>
+#elif defined(KOKKOS_ENABLE_HIP)
+#include <hip/hip_runtime_api.h>
+#endif
+
 namespace fjdem {
 
 namespace {
@@ -426,10 +432,36 @@ std::vector<double> MpiHalo<Dim>::gather(const std::vector<double>& values, bool
 template class MpiHalo<2>;
 template class MpiHalo<3>;
 
+namespace {
+
+// Each rank on its own GPU: the node-local rank modulo the devices it sees, through
+// KOKKOS_DEVICE_ID, which Kokkos 3.4 and 4.x both read at initialisation; unless that is set
+// already (a launcher that gives each rank one device shows it one, and 0 is then its id).
+void choose_device() {
+#if defined(KOKKOS_ENABLE_CUDA) || defined(KOKKOS_ENABLE_HIP)
+  if (std::getenv("KOKKOS_DEVICE_ID")) return;
+  const char* local = nullptr;
+  for (const char* name : {"OMPI_COMM_WORLD_LOCAL_RANK", "MPI_LOCALRANKID", "MV2_COMM_WORLD_LOCAL_RANK", "SLURM_LOCALID",
+                           "PMIX_LOCAL_RANK"})
+    if ((local = std::getenv(name))) break;
+  if (!local) return;
+  int devices = 0;
+#if defined(KOKKOS_ENABLE_CUDA)
+  if (cudaGetDeviceCount(&devices) != cudaSuccess) return;
+#else
+  if (hipGetDeviceCount(&devices) != hipSuccess) return;
+#endif
+  if (devices > 0) setenv("KOKKOS_DEVICE_ID", std::to_string(std::atoi(local) % devices).c_str(), 1);
+#endif
+}
+
+}  // namespace
+
 MpiLaunch::MpiLaunch(int& argc, char**& argv) {
   if (!launched_by_mpirun()) return;
   MPI_Init(&argc, &argv);
   maker_ = std::make_unique<MpiHaloMaker>();
+  choose_device();  // before Kokkos is initialised
 }
 
 MpiLaunch::~MpiLaunch() {

@@ -100,7 +100,8 @@ class MpiHaloMaker : public HaloMaker {
 };
 
 // MPI for a process that mpirun started (apps/fjdem.cpp): initialised when the environment says
-// so (launched_by_mpirun), finalised at the end. Outside mpirun nothing is initialised and the
+// so (launched_by_mpirun), finalised at the end; with CUDA or HIP each rank is given its own GPU
+// (the node-local rank modulo the devices). Outside mpirun nothing is initialised and the
 // process runs as it would without MPI.
 class MpiLaunch {
  public:

@@ -11,7 +11,8 @@
 #     each order is within (n - 1) eps of the exact sum of n terms of one sign, so the two runs
 #     differ by at most 2 n eps relatively, n = the particles, contacts and steps. The energy
 #     residual (energy_error) is a difference of such sums over the work put in: its bound is
-#     the same, absolutely.
+#     the same, absolutely. The lateral-strain fit's sums have terms of both signs, so for it the
+#     bound is not proven, only applied (measured: 2.5e-16 relative, against 4.6e-12).
 # Everything the run decides by (wall forces, crack counts, the time step, the rebuilds) is the
 # same to the bit, so the two runs take the same steps.
 set -euo pipefail
